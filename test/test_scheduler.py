@@ -1,0 +1,201 @@
+"""The setpoint schedule: blends match their boundary states, plans never jump, limits are enforced."""
+import numpy as np
+import pytest
+
+from snakeboard_gaits.gaits.base import SinusoidGait
+from snakeboard_gaits.gaits.scheduler import (InfeasibleMotionError, JointLimits, PreparedGait,
+                                              QuinticBlend, SetpointScheduler)
+
+LIMITS = JointLimits(position=2.4, velocity=4.0, acceleration=40.0)
+DT = 1.0 / 200.0
+
+
+def circle(amplitude=0.5, period=2.0 * np.pi, name='circle'):
+    """phi1 = a sin t, phi2 = a cos t: a loop with nonzero velocity at phase 0."""
+    return SinusoidGait([[amplitude], [0.0]], [[0.0], [amplitude]], period=period, name=name)
+
+
+def stream(scheduler, t0, t1):
+    """The setpoints a 200 Hz generator would publish on [t0, t1)."""
+    times = t0 + DT * np.arange(int(round((t1 - t0) / DT)))
+    samples = [scheduler.sample(t) for t in times]
+    return (times, np.array([s.r for s in samples]), np.array([s.rdot for s in samples]),
+            [s.phase for s in samples])
+
+
+def assert_continuous(r, rdot, limits=LIMITS):
+    """Between two messages the joints move at most v_max dt and the velocity changes at most a_max dt."""
+    assert np.max(np.abs(np.diff(r, axis=0))) <= limits.velocity * DT * (1 + 1e-9)
+    assert np.max(np.abs(np.diff(rdot, axis=0))) <= limits.acceleration * DT * (1 + 1e-9)
+    assert np.max(np.abs(r)) <= limits.position and np.max(np.abs(rdot)) <= limits.velocity
+
+
+def numeric_derivative(f, t, h=1e-6):
+    return (f(t + h) - f(t - h)) / (2 * h)
+
+
+# --- blends --------------------------------------------------------------------------------------
+def test_quintic_matches_both_boundary_states():
+    rng = np.random.default_rng(1)
+    start, end = (tuple(rng.normal(size=(3, 2))) for _ in range(2))
+    blend = QuinticBlend(0.3, 1.7, start, end, 'ramp_in')
+    for t, state in ((0.3, start), (1.7, end)):
+        for value, expected in zip(blend.evaluate(t), state):
+            np.testing.assert_allclose(value, expected, atol=1e-12)
+
+
+def test_quintic_rest_to_rest_is_minimum_jerk():
+    p0, p1 = np.array([0.2, -0.4]), np.array([-1.0, 0.9])
+    rest = np.zeros(2)
+    blend = QuinticBlend(1.0, 3.0, (p0, rest, rest), (p1, rest, rest), 'ramp_out')
+    t = np.linspace(1.0, 3.0, 41)
+    s = ((t - 1.0) / 2.0)[:, None]
+    np.testing.assert_allclose(blend.evaluate(t)[0], p0 + (p1 - p0) * (10 * s**3 - 15 * s**4 + 6 * s**5),
+                               atol=1e-12)
+
+
+def test_quintic_derivatives_are_consistent():
+    rng = np.random.default_rng(2)
+    blend = QuinticBlend(0.0, 2.0, tuple(rng.normal(size=(3, 2))), tuple(rng.normal(size=(3, 2))), 'x')
+    t = np.linspace(0.1, 1.9, 7)
+    np.testing.assert_allclose(numeric_derivative(lambda u: blend.evaluate(u)[0], t), blend.evaluate(t)[1],
+                               atol=1e-6)
+    np.testing.assert_allclose(numeric_derivative(lambda u: blend.evaluate(u)[1], t), blend.evaluate(t)[2],
+                               atol=1e-6)
+
+
+# --- prepared gaits ------------------------------------------------------------------------------
+def test_prepared_gait_defaults_reproduce_the_gait():
+    gait = circle()
+    t = np.linspace(0, 7, 50)
+    for a, b in zip(PreparedGait(gait).evaluate(t), gait.evaluate(t)):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_prepared_gait_retimes_and_scales_about_the_centre():
+    offset = np.array([0.3, -0.2])
+    gait = SinusoidGait([[0.5], [0.2]], [[0.0], [0.4]], offset=offset)
+    prepared = PreparedGait(gait, period=4.0, scale=0.5)
+    t = np.linspace(0.0, 4.0, 33)
+    r = prepared.evaluate(t)[0]
+    np.testing.assert_allclose(r, offset + 0.5 * (gait.evaluate(t * 2 * np.pi / 4.0)[0] - offset), atol=1e-12)
+    np.testing.assert_allclose(numeric_derivative(lambda u: prepared.evaluate(u)[0], t), prepared.evaluate(t)[1],
+                               atol=1e-6)
+    np.testing.assert_allclose(numeric_derivative(lambda u: prepared.evaluate(u)[1], t), prepared.evaluate(t)[2],
+                               atol=1e-5)
+
+
+@pytest.mark.parametrize('kwargs', [{'period': 0.0}, {'period': np.nan}, {'scale': -1.0}, {'scale': np.inf}])
+def test_prepared_gait_rejects_bad_options(kwargs):
+    with pytest.raises(ValueError):
+        PreparedGait(circle(), **kwargs)
+
+
+# --- plans ---------------------------------------------------------------------------------------
+def test_start_from_measured_enters_the_gait_exactly_and_never_jumps():
+    scheduler = SetpointScheduler(LIMITS, ramp_time=1.0)
+    measured = np.array([0.4, -0.3])
+    gait = circle()
+    t_gait = scheduler.start(10.0, gait, cycles=0, measured=measured)
+    first = scheduler.sample(10.0)
+    np.testing.assert_allclose(first.r, measured)
+    np.testing.assert_allclose(first.rdot, 0.0)
+    assert first.phase == 'ramp_in' and t_gait >= 11.0
+    times, r, rdot, phases = stream(scheduler, 10.0, t_gait + 3 * gait.period)
+    assert_continuous(r, rdot)
+    in_gait = np.array(phases) == 'gait'
+    expected = gait.evaluate(times[in_gait] - t_gait)
+    np.testing.assert_allclose(r[in_gait], expected[0], atol=1e-12)
+    np.testing.assert_allclose(rdot[in_gait], expected[1], atol=1e-12)
+    assert scheduler.sample(t_gait + 2.5 * gait.period).cycle == 2
+
+
+def test_cycles_end_on_a_ramp_to_home_and_hold():
+    home = np.array([0.1, -0.1])
+    scheduler = SetpointScheduler(LIMITS, home=home, ramp_time=1.0)
+    gait = circle(period=2.0)
+    t_gait = scheduler.start(0.0, gait, cycles=2)
+    times, r, rdot, phases = stream(scheduler, 0.0, t_gait + 2 * gait.period + 10.0)
+    assert_continuous(r, rdot)
+    assert phases[-1] == 'holding' and 'ramp_out' in phases
+    np.testing.assert_allclose(r[-1], home, atol=1e-12)
+    np.testing.assert_allclose(rdot[-1], 0.0, atol=1e-12)
+    assert not scheduler.moving(times[-1]) and scheduler.moving(t_gait)
+
+
+def test_switch_while_running_has_no_jump_and_reaches_the_new_gait():
+    scheduler = SetpointScheduler(LIMITS, ramp_time=1.0)
+    first, second = circle(0.5, name='first'), circle(0.8, period=3.0, name='second')
+    t_first = scheduler.start(0.0, first)
+    before = stream(scheduler, 0.0, t_first + 2.345)
+    t_second = scheduler.start(t_first + 2.345, second)
+    after = stream(scheduler, t_first + 2.345, t_second + 2 * second.period)
+    r, rdot = np.vstack([before[1], after[1]]), np.vstack([before[2], after[2]])
+    assert_continuous(r, rdot)
+    assert after[3][0] == 'switch'
+    in_gait = np.array(after[3]) == 'gait'
+    np.testing.assert_allclose(after[1][in_gait], second.evaluate(after[0][in_gait] - t_second)[0], atol=1e-12)
+
+
+def test_stop_ramps_home_without_a_jump():
+    scheduler = SetpointScheduler(LIMITS, ramp_time=1.0)
+    t_gait = scheduler.start(0.0, circle())
+    before = stream(scheduler, 0.0, t_gait + 1.0)
+    assert scheduler.stop(t_gait + 1.0) is None
+    after = stream(scheduler, t_gait + 1.0, t_gait + 12.0)
+    assert_continuous(np.vstack([before[1], after[1]]), np.vstack([before[2], after[2]]))
+    assert after[3][0] == 'ramp_out' and after[3][-1] == 'holding'
+    np.testing.assert_allclose(after[1][-1], 0.0, atol=1e-12)
+
+
+def test_start_after_a_stop_begins_at_the_commanded_position_not_the_measured_one():
+    scheduler = SetpointScheduler(LIMITS, home=(0.2, 0.2), ramp_time=1.0)
+    scheduler.start(0.0, circle(), cycles=1)
+    scheduler.start(100.0, circle(), measured=(0.5, 0.5))
+    np.testing.assert_allclose(scheduler.sample(100.0).r, (0.2, 0.2), atol=1e-12)
+
+
+def test_infeasible_gait_is_refused_with_the_limit_and_nothing_changes():
+    scheduler = SetpointScheduler(LIMITS, ramp_time=1.0)
+    t_gait = scheduler.start(0.0, circle())
+    before = scheduler.sample(t_gait + 0.7)
+    too_fast = circle(0.5, period=0.74, name='too_fast')       # |phi'| = 4.25 rad/s, |phi''| = 36 rad/s^2
+    with pytest.raises(InfeasibleMotionError, match='too_fast.*velocity'):
+        scheduler.start(t_gait + 0.5, too_fast)
+    after = scheduler.sample(t_gait + 0.7)
+    np.testing.assert_array_equal(before.r, after.r)
+    assert after.gait_name == 'circle'
+    with pytest.raises(InfeasibleMotionError, match='position'):
+        SetpointScheduler(LIMITS).start(0.0, circle(2.5))
+
+
+def test_ramp_is_stretched_when_the_limits_require_and_refused_when_impossible():
+    slow = JointLimits(position=2.4, velocity=0.5, acceleration=40.0)
+    scheduler = SetpointScheduler(slow, ramp_time=1.0)
+    gait = circle(0.1)
+    t_gait = scheduler.start(0.0, gait, measured=(1.5, -1.5))   # 1.5 rad in 1 s needs 2.8 rad/s
+    assert t_gait > 1.0
+    _, r, rdot, _ = stream(scheduler, 0.0, t_gait)
+    assert np.max(np.abs(rdot)) <= slow.velocity
+    with pytest.raises(InfeasibleMotionError, match='ramp_in'):
+        SetpointScheduler(JointLimits(2.4, 0.05, 40.0), ramp_time=0.5).start(0.0, circle(0.01), measured=(2, -2))
+
+
+def test_extra_check_refuses_with_its_reason():
+    def keep_phi1_negative(r):
+        return 'phi1 must stay negative' if np.any(r[:, 0] > 0) else None
+    scheduler = SetpointScheduler(LIMITS, home=(-1.0, 0.0), check=keep_phi1_negative)
+    with pytest.raises(InfeasibleMotionError, match='phi1 must stay negative'):
+        scheduler.start(0.0, circle())
+    assert not scheduler.active and scheduler.sample(0.0) is None
+
+
+def test_bad_configuration_is_refused():
+    with pytest.raises(ValueError, match='velocity'):
+        JointLimits(1.0, -1.0, 1.0)
+    with pytest.raises(ValueError, match='home'):
+        SetpointScheduler(LIMITS, home=(3.0, 0.0))
+    with pytest.raises(ValueError, match='ramp_time'):
+        SetpointScheduler(LIMITS, ramp_time=0.0)
+    with pytest.raises(ValueError, match='cycles'):
+        SetpointScheduler(LIMITS).start(0.0, circle(), cycles=1.5)
