@@ -11,6 +11,8 @@ CONSOLE_SCRIPTS = [
     'simulate_gait = snakeboard_gaits.tools.simulate_gait:main',
     'plot_gait = snakeboard_gaits.tools.plot_gait:main',
     'list_gaits = snakeboard_gaits.tools.list_gaits:main',
+    'recorder = snakeboard_gaits.nodes.recorder:main',
+    'record_experiment = snakeboard_gaits.tools.record_experiment:main',
 ]
 
 setup(

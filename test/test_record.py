@@ -1,0 +1,176 @@
+"""Recorder: every message of every experiment topic reaches the bag, in order, with its stamp; the bag
+is a Jazzy rosbag2 bag (MCAP, metadata v8) readable by rosbags and mcap-ros2-support; SIGINT/SIGTERM
+close it cleanly and SIGKILL leaves what was flushed recoverable."""
+import signal
+import subprocess
+import sys
+import threading
+
+import pytest
+import rclpy
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.parameter import Parameter
+
+from _experiment_support import wait_until
+from snakeboard_gaits.nodes.recorder import Recorder, message_class
+from snakeboard_gaits.recording import (EXPERIMENT_TOPICS, BagWriter, read_bag,
+                                        read_experiment_metadata, recover_bag)
+from snakeboard_gaits.recording.bag import _complete_records
+
+MESSAGES_PER_TOPIC = 40
+
+
+def stamped(msgtype, index):
+    """A message of ``msgtype`` whose header stamp encodes ``index`` (sec = index, nanosec = 7 index)."""
+    msg = message_class(msgtype)()
+    msg.header.stamp.sec = index
+    msg.header.stamp.nanosec = 7 * index
+    msg.header.frame_id = 'odom'
+    return msg
+
+
+@pytest.fixture
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+def publish_all(node, topics, count):
+    publishers = {topic: node.create_publisher(message_class(msgtype), topic, 10)
+                  for topic, msgtype in topics}
+    assert wait_until(lambda: all(p.get_subscription_count() >= 1 for p in publishers.values()),
+                      timeout=20), 'recorder did not subscribe to every topic'
+    for index in range(count):
+        for topic, msgtype in topics:
+            publishers[topic].publish(stamped(msgtype, index))
+    return publishers
+
+
+def check_bag_contents(bag, topics, count):
+    """All messages in order with their header stamps, by rosbags and by mcap-ros2-support."""
+    contents = read_bag(bag)
+    assert set(contents) == {topic for topic, _ in topics}
+    for topic, _ in topics:
+        messages = contents[topic]
+        assert [(m.msg.header.stamp.sec, m.msg.header.stamp.nanosec) for m in messages] == \
+            [(i, 7 * i) for i in range(count)], topic
+        stamps = [m.timestamp for m in messages]
+        assert stamps == sorted(stamps) and stamps[0] > 0
+    (mcap_file,) = bag.glob('*.mcap')
+    with open(mcap_file, 'rb') as stream:
+        decoded = {}
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, message, ros_msg in reader.iter_decoded_messages():
+            decoded.setdefault(channel.topic, []).append((message.log_time, ros_msg.header.stamp.sec))
+    for topic, _ in topics:
+        assert [sec for _, sec in decoded[topic]] == list(range(count))
+        assert [t for t, _ in decoded[topic]] == [m.timestamp for m in contents[topic]]
+
+
+def test_every_topic_recorded_in_order_with_stamps(ros, tmp_path):
+    bag = tmp_path / 'bag'
+    recorder = Recorder(metadata={'gait': {'name': 'test'}},
+                        parameter_overrides=[Parameter('output', value=str(bag))])
+    source = rclpy.create_node('source')
+    executor = MultiThreadedExecutor()
+    executor.add_node(recorder)
+    executor.add_node(source)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        publishers = publish_all(source, EXPERIMENT_TOPICS, MESSAGES_PER_TOPIC)
+        assert wait_until(lambda: all(n == MESSAGES_PER_TOPIC
+                                      for n in recorder.message_counts.values())
+                          and len(recorder.message_counts) == len(EXPERIMENT_TOPICS), timeout=20), \
+            recorder.message_counts
+        type_hashes = {topic: str(source.get_publishers_info_by_topic(topic)[0].topic_type_hash)
+                       for topic in publishers}
+    finally:
+        executor.shutdown()
+        spinner.join(timeout=10)
+        recorder.close()
+    check_bag_contents(bag, EXPERIMENT_TOPICS, MESSAGES_PER_TOPIC)
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['version'] == 8 and info['storage_identifier'] == 'mcap'
+    assert info['message_count'] == MESSAGES_PER_TOPIC * len(EXPERIMENT_TOPICS)
+    recorded = {t['topic_metadata']['name']: t['topic_metadata'] for t in info['topics_with_message_count']}
+    for topic, msgtype in EXPERIMENT_TOPICS:
+        assert recorded[topic]['type'] == msgtype
+        # Jazzy's rosbag2 checks the type hash DDS reports against the one in the bag.
+        assert recorded[topic]['type_description_hash'] == type_hashes[topic]
+        qos = yaml.safe_load(recorded[topic]['offered_qos_profiles'])
+        assert qos[0]['reliability'] == 1  # the default publisher is reliable, and so is the bag's record
+    assert read_experiment_metadata(bag) == {'gait': {'name': 'test'}}
+
+
+def recorder_process(bag, topics, flush_period=0.05):
+    return subprocess.Popen(
+        [sys.executable, '-m', 'snakeboard_gaits.tools.record_experiment', '-o', str(bag),
+         '--topics', *[t for t, _ in topics], '--flush-period', str(flush_period), '--gait', 'sig'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def flushed_messages(bag):
+    files = list(bag.glob('*.mcap'))
+    return sum(type(r).__name__ == 'Message' for r in _complete_records(files[0])) if files else 0
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+def test_signals_close_or_leave_readable_bag(ros, tmp_path, sig):
+    topics = EXPERIMENT_TOPICS[:2]
+    bag = tmp_path / 'bag'
+    process = recorder_process(bag, topics)
+    source = rclpy.create_node('signal_source')
+    try:
+        publish_all(source, topics, MESSAGES_PER_TOPIC)
+        # The bag on disk (flushed every 0.05 s) is how the test learns the recorder has everything.
+        assert wait_until(lambda: flushed_messages(bag) == MESSAGES_PER_TOPIC * len(topics),
+                          timeout=20)
+        process.send_signal(sig)
+        process.wait(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+        source.destroy_node()
+    if sig == signal.SIGKILL:
+        assert not (bag / 'metadata.yaml').exists()
+        with pytest.raises(ValueError, match='recover'):
+            read_bag(bag)
+        bag, count = recover_bag(bag)
+        assert count == MESSAGES_PER_TOPIC * len(topics)
+    else:
+        assert process.returncode == 0, process.stderr.read()
+        assert 'bag closed' in process.stdout.read()
+    check_bag_contents(bag, topics, MESSAGES_PER_TOPIC)
+    assert read_experiment_metadata(bag)['gait'] == {'name': 'sig'}
+
+
+def test_existing_output_is_refused_and_kept(tmp_path):
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'keep.txt').write_text('precious')
+    result = subprocess.run(
+        [sys.executable, '-m', 'snakeboard_gaits.tools.record_experiment', '-o', str(bag)],
+        capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1 and 'exists' in result.stderr
+    assert sorted(p.name for p in bag.iterdir()) == ['keep.txt']
+
+
+def test_writer_rejects_unknown_and_closed_topics(tmp_path):
+    writer = BagWriter(tmp_path / 'bag')
+    with pytest.raises(ValueError, match='not added'):
+        writer.write('/nope', 1, b'\x00\x01\x00\x00')
+    with pytest.raises(ValueError, match='unknown message type'):
+        writer.add_topic('/x', 'nope_msgs/msg/Nothing')
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+    with pytest.raises(ValueError, match='already'):
+        writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+    writer.close()
+    writer.close()
+    with pytest.raises(ValueError, match='closed'):
+        writer.write('/joint_states', 1, b'\x00\x01\x00\x00')
+    assert read_bag(tmp_path / 'bag') == {'/joint_states': []}
