@@ -1,0 +1,11 @@
+"""The physical board as it is: full constrained dynamics and the digital twin. No ROS.
+
+``full_dynamics`` integrates the unreduced 5-coordinate Euler-Lagrange equations (the independent
+check of :mod:`snakeboard_gaits.mechanics`); ``twin`` drives them with measured joint samples and
+produces motion-capture frames.
+"""
+from snakeboard_gaits.plant.full_dynamics import (FullModel, FullSimulation, SingularConstraintError,
+                                                  make_plant, os_plant, vis_plant)
+
+__all__ = ['FullModel', 'FullSimulation', 'SingularConstraintError', 'make_plant', 'os_plant',
+           'vis_plant']

@@ -1,0 +1,388 @@
+"""Full (unreduced) dynamics of the snakeboards: Euler-Lagrange equations with wheel constraints.
+
+Configuration q = (x, y, theta, phi1, phi2): global pose of the centre body and the two joint angles.
+A model is assembled from its physical parts -- point masses at body points (fixed, or at the distal
+end of a joint's link), rotational inertias whose angle is theta plus a combination of the joint
+angles, and wheels that roll along a direction and cannot slip sideways. From them follow, in the
+GLOBAL frame and by Newton-Euler on each part,
+
+    M(q) qddot + C(q, qdot) = W(q)^T lambda + (0, 0, 0, tau1, tau2),    W(q) qdot = 0,
+
+(paper eq. 3). For prescribed joint motion r(t) the first three rows and the differentiated
+constraints give the base acceleration and the multipliers; the last two rows give the joint torques.
+Nothing here uses the reduction in :mod:`snakeboard_gaits.mechanics`: it is the independent check.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+# Below this sine of the angle between the two body-frame wheel constraints they no longer fix the
+# base velocity up to one free direction (the wheel axles coincide).
+SINGULAR_MARGIN = 1e-9
+
+
+class SingularConstraintError(ValueError):
+    """The two wheel constraints have become dependent: the base motion is not determined."""
+
+
+@dataclass(frozen=True)
+class BodyPoint:
+    """A point of the mechanism in body coordinates.
+
+    ``b(r) = offset + sign * length * (cos r[joint], sin r[joint])``: a point fixed in the centre
+    body (``length = 0``) or the distal end of the link hinged at ``offset`` on joint ``joint``.
+    """
+
+    offset: tuple = (0.0, 0.0)
+    joint: int = 0
+    length: float = 0.0
+    sign: float = 1.0
+
+    def kinematics(self, r):
+        """Return the body position b and its first and second derivatives by ``r[joint]``."""
+        phi = r[self.joint]
+        arm = self.sign * self.length * np.array([np.cos(phi), np.sin(phi)])
+        return np.asarray(self.offset, dtype=float) + arm, np.array([-arm[1], arm[0]]), -arm
+
+
+@dataclass(frozen=True)
+class PointMass:
+    """Mass ``mass`` [kg] concentrated at ``point``."""
+
+    mass: float
+    point: BodyPoint
+
+
+@dataclass(frozen=True)
+class Rotor:
+    """Rotational inertia ``inertia`` [kg m^2] of a body whose angle is theta + coeffs . r."""
+
+    inertia: float
+    coeffs: tuple
+
+
+@dataclass(frozen=True)
+class Wheel:
+    """A wheel at ``point`` rolling along the angle theta + coeffs . r; it cannot slip sideways."""
+
+    point: BodyPoint
+    coeffs: tuple
+
+
+def _perp(v):
+    """Rotate a planar vector by +90 degrees."""
+    return np.array([-v[1], v[0]])
+
+
+def _constraint_margin(theta, constraint):
+    """Sine of the angle between the two wheel constraints written on the body velocity."""
+    cth, sth = np.cos(theta), np.sin(theta)
+    to_global = np.array([[cth, -sth, 0.0], [sth, cth, 0.0], [0.0, 0.0, 1.0]])
+    w1, w2 = constraint[:, :3] @ to_global
+    return np.linalg.norm(np.cross(w1, w2)) / (np.linalg.norm(w1) * np.linalg.norm(w2))
+
+
+@dataclass
+class FullSimulation:
+    """Time series of a full-dynamics run. Arrays have one row per output time ``t``.
+
+    ``pose`` (x, y, theta) and ``base_velocity`` (xdot, ydot, thetadot) are global; ``r``, ``rdot``
+    the prescribed joints; ``tau`` the joint torques [N m] and ``lam`` the wheel constraint
+    multipliers [N] that realise them; ``kinetic_energy`` [J].
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    base_velocity: np.ndarray
+    r: np.ndarray
+    rdot: np.ndarray
+    tau: np.ndarray
+    lam: np.ndarray
+    kinetic_energy: np.ndarray
+
+    @property
+    def final_pose(self):
+        """The global pose (x, y, theta) at the last output time."""
+        return self.pose[-1]
+
+
+class FullModel:
+    """The 5-coordinate constrained Lagrangian system of one snakeboard.
+
+    Parameters
+    ----------
+    system : str
+        ``'vis'`` or ``'os'`` (informational).
+    params : dict
+        The physical parameters the parts were built from.
+    masses, rotors, wheels : sequence
+        :class:`PointMass`, :class:`Rotor` and exactly two :class:`Wheel` parts.
+    """
+
+    def __init__(self, system, params, masses, rotors, wheels):
+        if len(wheels) != 2:
+            raise ValueError(f'a snakeboard has two wheel constraints, got {len(wheels)}')
+        self.system = system
+        self.params = dict(params)
+        self.masses = tuple(masses)
+        self.rotors = tuple(rotors)
+        self.wheels = tuple(wheels)
+        self._rotor_rows = [np.concatenate(([0.0, 0.0, 1.0], np.asarray(rt.coeffs, float)))
+                            for rt in self.rotors]
+
+    # --- kinematics of one point: global Jacobian and velocity-product acceleration -------------
+    @staticmethod
+    def _point_terms(point, q, qdot):
+        cth, sth = np.cos(q[2]), np.sin(q[2])
+        rot = np.array([[cth, -sth], [sth, cth]])
+        b, db, ddb = point.kinematics(q[3:])
+        gb, gdb, gddb = rot @ b, rot @ db, rot @ ddb
+        jac = np.zeros((2, 5))
+        jac[:, :2] = np.eye(2)
+        jac[:, 2] = _perp(gb)
+        jac[:, 3 + point.joint] += gdb
+        thetadot, phidot = qdot[2], qdot[3 + point.joint]
+        # d2/dt2 (R(theta) b(phi)) without the qddot terms: centripetal, Coriolis, link curvature.
+        bias = -thetadot**2 * gb + 2.0 * thetadot * phidot * _perp(gdb) + phidot**2 * gddb
+        return jac, bias
+
+    def terms(self, q, qdot):
+        """Return ``M (5, 5), C (5,), W (2, 5), Wdot qdot (2,)`` at the state (q, qdot).
+
+        Parameters
+        ----------
+        q, qdot : array_like, shape (5,)
+            Configuration (x, y, theta, phi1, phi2) and its rate.
+        """
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        mass = np.zeros((5, 5))
+        bias = np.zeros(5)
+        for part in self.masses:
+            jac, acc = self._point_terms(part.point, q, qdot)
+            mass += part.mass * jac.T @ jac
+            bias += part.mass * jac.T @ acc
+        for part, row in zip(self.rotors, self._rotor_rows):
+            mass += part.inertia * np.outer(row, row)
+        constraint = np.zeros((2, 5))
+        constraint_bias = np.zeros(2)
+        for i, wheel in enumerate(self.wheels):
+            jac, acc = self._point_terms(wheel.point, q, qdot)
+            coeffs = np.asarray(wheel.coeffs, dtype=float)
+            alpha = q[2] + coeffs @ q[3:]
+            along = np.array([np.cos(alpha), np.sin(alpha)])
+            normal = _perp(along)
+            constraint[i] = normal @ jac
+            # d/dt (normal . v) = normal . a + normal_dot . v, normal_dot = -alpha_dot * along.
+            alphadot = qdot[2] + coeffs @ qdot[3:]
+            constraint_bias[i] = normal @ acc - alphadot * (along @ (jac @ qdot))
+        return mass, bias, constraint, constraint_bias
+
+    def kinetic_energy(self, q, qdot):
+        """Return the kinetic energy 1/2 qdot^T M(q) qdot [J]."""
+        qdot = np.asarray(qdot, dtype=float)
+        return 0.5 * qdot @ self.terms(q, qdot)[0] @ qdot
+
+    def margin(self, q):
+        """Sine of the angle between the two wheel constraints on the body velocity (0: singular)."""
+        return _constraint_margin(q[2], self.terms(q, np.zeros(5))[2])
+
+    def _check_regular(self, q, constraint):
+        margin = _constraint_margin(q[2], constraint)
+        if not margin >= SINGULAR_MARGIN:
+            raise SingularConstraintError(
+                f'wheel constraints dependent at phi = ({q[3]:.6g}, {q[4]:.6g}) rad '
+                f'(margin {margin:.3g} < {SINGULAR_MARGIN:g}): base motion undetermined')
+
+    def _solve(self, q, qdot, rddot):
+        """Base acceleration, multipliers, joint torques and the mass matrix at one state."""
+        mass, bias, constraint, constraint_bias = self.terms(q, qdot)
+        self._check_regular(q, constraint)
+        rddot = np.asarray(rddot, dtype=float)
+        kkt = np.zeros((5, 5))
+        kkt[:3, :3] = mass[:3, :3]
+        kkt[:3, 3:] = -constraint[:, :3].T
+        kkt[3:, :3] = constraint[:, :3]
+        rhs = np.concatenate((-mass[:3, 3:] @ rddot - bias[:3],
+                              -constraint[:, 3:] @ rddot - constraint_bias))
+        solution = np.linalg.solve(kkt, rhs)
+        acceleration, lam = solution[:3], solution[3:]
+        qddot = np.concatenate((acceleration, rddot))
+        tau = mass[3:] @ qddot + bias[3:] - constraint[:, 3:].T @ lam
+        return acceleration, lam, tau, mass
+
+    def base_acceleration(self, q, qdot, rddot):
+        """Solve rows 1-3 of the EL equations with the differentiated constraints.
+
+        Parameters
+        ----------
+        q, qdot : array_like, shape (5,)
+            A state that satisfies the constraints.
+        rddot : array_like, shape (2,)
+            Prescribed joint accelerations.
+
+        Returns
+        -------
+        (acceleration, lam) : base acceleration (xddot, yddot, thetaddot) and multipliers (2,).
+
+        Raises
+        ------
+        SingularConstraintError
+            Where the wheel constraints are dependent.
+        """
+        return self._solve(q, qdot, rddot)[:2]
+
+    def joint_torques(self, q, qdot, rddot):
+        """Return the joint torques tau (rows 4-5 of the EL equations) and the multipliers lambda.
+
+        Takes the arguments of :meth:`base_acceleration` and raises where it does.
+        """
+        _, lam, tau, _ = self._solve(q, qdot, rddot)
+        return tau, lam
+
+    def base_velocity_from_rest(self, q, rdot):
+        """Base velocity that satisfies the constraints with zero momentum along the free direction.
+
+        The free direction f spans the null space of the constraints at fixed joints (W_base f = 0);
+        its momentum is dL/d(base velocity) . f. Both vanish-conditions together fix the velocity.
+        """
+        mass, _, constraint, _ = self.terms(q, np.zeros(5))
+        self._check_regular(q, constraint)
+        rdot = np.asarray(rdot, dtype=float)
+        free = np.cross(constraint[0, :3], constraint[1, :3])
+        system = np.vstack((constraint[:, :3], free @ mass[:3, :3]))
+        rhs = -np.concatenate((constraint[:, 3:] @ rdot, [free @ mass[:3, 3:] @ rdot]))
+        return np.linalg.solve(system, rhs)
+
+    def integrate(self, drive, t_span, pose, base_velocity, t_eval=None, rtol=1e-11, atol=1e-12,
+                  dense_output=False):
+        """Integrate the base for prescribed joints ``drive(t) -> (r, rdot, rddot)``.
+
+        Parameters
+        ----------
+        drive : callable
+            Scalar t -> three arrays of shape (2,) (a :class:`~snakeboard_gaits.gaits.base.Gait`'s
+            ``evaluate`` fits).
+        t_span : (float, float)
+        pose, base_velocity : array_like, shape (3,)
+            Global base state at ``t_span[0]``.
+        t_eval, rtol, atol, dense_output
+            Passed to :func:`scipy.integrate.solve_ivp` (method DOP853).
+
+        Returns
+        -------
+        The ``solve_ivp`` result; its state is (x, y, theta, xdot, ydot, thetadot).
+        """
+        def rhs(t, state):
+            r, rdot, rddot = drive(t)
+            q = np.concatenate((state[:3], r))
+            qdot = np.concatenate((state[3:], rdot))
+            return np.concatenate((state[3:], self.base_acceleration(q, qdot, rddot)[0]))
+
+        state0 = np.concatenate((np.asarray(pose, float), np.asarray(base_velocity, float)))
+        solution = solve_ivp(rhs, t_span, state0, method='DOP853', t_eval=t_eval, rtol=rtol,
+                             atol=atol, dense_output=dense_output)
+        if not solution.success:
+            raise RuntimeError(f'full dynamics integration failed: {solution.message}')
+        return solution
+
+    def simulate(self, gait, cycles=1, samples_per_cycle=200, rtol=1e-11, atol=1e-12):
+        """Run ``cycles`` periods of a gait from rest at the identity pose.
+
+        Parameters
+        ----------
+        gait : Gait
+            Prescribed joint motion (``period``, ``evaluate``).
+        cycles : int
+        samples_per_cycle : int
+            Output times per period (the final time is always included).
+        rtol, atol : float
+            DOP853 tolerances.
+
+        Returns
+        -------
+        FullSimulation
+        """
+        if not (isinstance(cycles, (int, np.integer)) and cycles >= 1):
+            raise ValueError(f'cycles must be a positive integer, got {cycles!r}')
+        t_end = cycles * gait.period
+        t_eval = np.linspace(0.0, t_end, cycles * samples_per_cycle + 1)
+        r0, rdot0, _ = gait.evaluate(0.0)
+        q0 = np.concatenate((np.zeros(3), r0))
+        solution = self.integrate(gait.evaluate, (0.0, t_end), np.zeros(3),
+                                  self.base_velocity_from_rest(q0, rdot0), t_eval=t_eval,
+                                  rtol=rtol, atol=atol)
+        return self.trajectory(gait.evaluate, solution.t, solution.y.T)
+
+    def trajectory(self, drive, t, states):
+        """Assemble a :class:`FullSimulation` (torques, multipliers, energy) from base states."""
+        n = len(t)
+        r, rdot, tau, lam, energy = (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
+                                     np.zeros((n, 2)), np.zeros(n))
+        for k, (tk, state) in enumerate(zip(t, states)):
+            r[k], rdot[k], rddot = drive(tk)
+            q = np.concatenate((state[:3], r[k]))
+            qdot = np.concatenate((state[3:], rdot[k]))
+            _, lam[k], tau[k], mass = self._solve(q, qdot, rddot)
+            energy[k] = 0.5 * qdot @ mass @ qdot
+        return FullSimulation(t=np.asarray(t), pose=states[:, :3].copy(),
+                              base_velocity=states[:, 3:].copy(), r=r, rdot=rdot, tau=tau,
+                              lam=lam, kinetic_energy=energy)
+
+
+def _positive(name, value, allow_zero=False):
+    value = float(value)
+    if not (np.isfinite(value) and (value >= 0.0 if allow_zero else value > 0.0)):
+        kind = 'non-negative' if allow_zero else 'positive'
+        raise ValueError(f'{name} must be a {kind} finite number, got {value!r}')
+    return value
+
+
+def vis_plant(m=1.0, j=1.0, R=1.0, H=1.0, m0=0.0, j0=0.0):
+    """The variable inertia snakeboard as built.
+
+    Point mass ``m`` and inertia ``j`` at each outer link's distal end (link length ``R``, hinged at
+    (+-H, 0)), centre-link mass ``m0`` at the body origin with inertia ``j0``; a wheel at each distal
+    end rolling along its link. Distal ends in the body frame: (H + R cos phi1, R sin phi1) and
+    (-H - R cos phi2, -R sin phi2).
+    """
+    m, R, H = _positive('m', m), _positive('R', R), _positive('H', H)
+    j, m0, j0 = (_positive(n, v, allow_zero=True) for n, v in (('j', j), ('m0', m0), ('j0', j0)))
+    front = BodyPoint(offset=(H, 0.0), joint=0, length=R, sign=1.0)
+    rear = BodyPoint(offset=(-H, 0.0), joint=1, length=R, sign=-1.0)
+    return FullModel(
+        'vis', dict(m=m, j=j, R=R, H=H, m0=m0, j0=j0),
+        masses=[PointMass(m, front), PointMass(m, rear), PointMass(m0, BodyPoint())],
+        rotors=[Rotor(j, (1.0, 0.0)), Rotor(j, (0.0, 1.0)), Rotor(j0, (0.0, 0.0))],
+        wheels=[Wheel(front, (1.0, 0.0)), Wheel(rear, (0.0, 1.0))])
+
+
+def os_plant(M=1.0, H=1.0, Jr=0.1, Jw=0.05):
+    """The original snakeboard (Ostrowski).
+
+    Board of mass ``M`` at its centre, wheel sets at (+-H, 0) steered by +phi1 (front) and -phi1
+    (rear), each of inertia ``Jw``; a rotor of inertia ``Jr`` at the centre at angle phi2 relative
+    to the board; board inertia J = M H^2 - Jr - 2 Jw (the paper's simplification).
+    """
+    M, H = _positive('M', M), _positive('H', H)
+    Jr, Jw = _positive('Jr', Jr, allow_zero=True), _positive('Jw', Jw, allow_zero=True)
+    board_inertia = M * H**2 - Jr - 2.0 * Jw
+    if board_inertia < 0.0:
+        raise ValueError(f'Jr + 2 Jw = {Jr + 2 * Jw:g} exceeds M H^2 = {M * H**2:g}: '
+                         'the board inertia would be negative')
+    front, rear = BodyPoint(offset=(H, 0.0)), BodyPoint(offset=(-H, 0.0))
+    return FullModel(
+        'os', dict(M=M, H=H, Jr=Jr, Jw=Jw),
+        masses=[PointMass(M, BodyPoint())],
+        rotors=[Rotor(board_inertia, (0.0, 0.0)), Rotor(Jr, (0.0, 1.0)),
+                Rotor(Jw, (1.0, 0.0)), Rotor(Jw, (-1.0, 0.0))],
+        wheels=[Wheel(front, (1.0, 0.0)), Wheel(rear, (-1.0, 0.0))])
+
+
+def make_plant(system, **params):
+    """Build a full model by name: ``'vis'`` (:func:`vis_plant`) or ``'os'`` (:func:`os_plant`)."""
+    builders = {'vis': vis_plant, 'os': os_plant}
+    if system not in builders:
+        raise ValueError(f'unknown system {system!r}; known: {sorted(builders)}')
+    return builders[system](**params)
