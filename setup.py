@@ -13,6 +13,7 @@ CONSOLE_SCRIPTS = [
     'list_gaits = snakeboard_gaits.tools.list_gaits:main',
     'recorder = snakeboard_gaits.nodes.recorder:main',
     'record_experiment = snakeboard_gaits.tools.record_experiment:main',
+    'analyze_experiment = snakeboard_gaits.tools.analyze_experiment:main',
     'gait_generator = snakeboard_gaits.nodes.gait_generator:main',
     'estimator = snakeboard_gaits.nodes.estimator:main',
 ]

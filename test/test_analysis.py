@@ -1,0 +1,130 @@
+"""Offline analysis: the batch prediction against the mechanics' spectral simulation, alignment,
+per-cycle displacements, joint tracking, and analyze_experiment on bags written from known motion."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from snakeboard_gaits.analysis import model_from_config
+from snakeboard_gaits.analysis.analyze import analyze, cycle_boundaries
+from snakeboard_gaits.analysis.experiment import (PoseSeries, compose_batch, inverse_batch,
+                                                  load_experiment)
+from snakeboard_gaits.analysis.prediction import integrate_poses, predict
+from snakeboard_gaits.analysis.synthetic import write_experiment_bag
+from snakeboard_gaits.gaits.base import SinusoidGait
+from snakeboard_gaits.mechanics import make_model, simulate
+
+ROBOT = {'system': 'vis', 'joint_names': ['front_joint', 'rear_joint'], 'm': 1.0, 'j': 0.04, 'R': 0.2,
+         'H': 0.1, 'm0': 0.3, 'j0': 0.002}
+# A drifting gait (KD_VS_1-like, out of phase joints) with a period a robot can follow.
+GAIT = SinusoidGait([[np.pi / 4], [np.pi / 4]], [[-np.pi / 8], [np.pi / 8]], period=4.0, name='kd1')
+
+
+def sampled(gait, cycles, rate):
+    t = np.arange(0.0, cycles * gait.period + 0.5 / rate, 1.0 / rate)
+    r, rdot, _ = gait.evaluate(t)
+    return t, r, rdot
+
+
+def test_batch_prediction_converges_to_the_spectral_simulation_at_second_order():
+    model = model_from_config(ROBOT)
+    exact = simulate(model, GAIT, cycles=2)
+    errors = []
+    for rate in (50.0, 100.0, 200.0):
+        t, r, rdot = sampled(GAIT, 2, rate)
+        errors.append(np.abs(predict(model, t, r, rdot).pose[-1] - exact.final_pose).max())
+    # Trapezoid/midpoint integration: halving the step divides the error by about 4.
+    assert 3.0 < errors[0] / errors[1] < 5.0 and 3.0 < errors[1] / errors[2] < 5.0
+    assert errors[2] < 1e-4 * np.abs(exact.final_pose).max()
+    prediction = predict(model, *sampled(GAIT, 2, 400.0))
+    reference = exact.at(prediction.t)
+    assert np.allclose(prediction.rho, reference['rho'], atol=1e-4 * np.abs(reference['rho']).max())
+    assert np.allclose(prediction.geometric + prediction.dynamic, reference['zeta'], atol=1e-4)
+
+
+def test_pose_integration_is_exact_for_constant_body_velocity():
+    # Constant xi: a circle of radius v / omega, exactly.
+    t = np.linspace(0.0, 3.0, 7)
+    xi = np.tile([0.5, 0.0, 0.25], (t.size, 1))
+    pose = integrate_poses(t, xi)
+    angle = 0.25 * t
+    assert np.allclose(pose, np.stack([2.0 * np.sin(angle), 2.0 * (1 - np.cos(angle)), angle], -1))
+
+
+def test_group_helpers_invert_and_compose():
+    rng = np.random.default_rng(1)
+    g, h = rng.normal(size=(2, 5, 3))
+    assert np.allclose(compose_batch(g, inverse_batch(g)), 0.0, atol=1e-12)
+    assert np.allclose(compose_batch(inverse_batch(g), compose_batch(g, h)), h)
+
+
+def test_cycle_boundaries_only_complete_cycles():
+    assert np.allclose(cycle_boundaries(0.5, 2.0, 7.0), [0.5, 2.5, 4.5, 6.5])
+    with pytest.raises(ValueError):
+        cycle_boundaries(0.0, 0.0, 1.0)
+
+
+def synthetic_bag(tmp_path, world=(1.0, -2.0, 0.7), bias=0.01, rate=200.0, mocap_rate=120.0):
+    """A bag of known motion: joints of GAIT, mocap poses from the spectral simulation placed in a
+    world frame at ``world``, setpoints that lead the joints by ``bias`` rad."""
+    model = model_from_config(ROBOT)
+    cycles = 3
+    exact = simulate(model, GAIT, cycles=cycles)
+    t, r, rdot = sampled(GAIT, cycles, rate)
+    t_mocap = np.arange(0.0, cycles * GAIT.period, 1.0 / mocap_rate)
+    measured = compose_batch(np.asarray(world), exact.at(t_mocap)['pose'])
+    path = write_experiment_bag(
+        tmp_path / 'synthetic', (t, r, rdot), measured=(t_mocap, measured),
+        setpoints=(t, r + bias), metadata={'gait': {'name': GAIT.name, 'period': GAIT.period,
+                                                    'cycles': cycles, 'start': 0.0},
+                                           'robot': ROBOT})
+    return path, exact
+
+
+def test_analysis_of_known_motion(tmp_path):
+    world = np.array([1.0, -2.0, 0.7])
+    bag, exact = synthetic_bag(tmp_path, world=world)
+    experiment = load_experiment(bag)
+    result = analyze(experiment, model_from_config(ROBOT))
+    assert len(result.boundaries) == 3      # the last cycle ends after the last mocap sample
+    # The frame of each cycle's start makes the displacement independent of the world frame.
+    expected = [compose_batch(inverse_batch(exact.at([b])['pose'][0]), exact.at([b + 4.0])['pose'][0])
+                for b in result.boundaries[:-1]]
+    assert np.allclose(result.measured_cycles, expected, atol=1e-6)
+    # 200 Hz joint samples: the second-order integration error is about 1e-5 of the motion.
+    assert np.allclose(result.predicted_cycles, expected, atol=2e-5)
+    assert result.errors['final_position'] < 5e-5 and result.errors['rms_heading'] < 5e-5
+    aligned_start = result.predicted.at(0.0)
+    assert np.allclose(aligned_start, world, atol=1e-9)
+    assert np.allclose(result.tracking['rms'], 0.01) and np.allclose(result.tracking['max'], 0.01)
+
+
+def test_analyze_experiment_cli_writes_report_and_plots(tmp_path):
+    bag, _ = synthetic_bag(tmp_path)
+    result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.analyze_experiment',
+                             str(bag), '--out', str(tmp_path / 'reports')],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    out = tmp_path / 'reports' / 'synthetic'
+    report = (out / 'report.md').read_text()
+    cycle_rows = [line for line in report.splitlines() if line.startswith('| 1 ') or
+                  line.startswith('| 2 ')]
+    assert len(cycle_rows) == 2
+    for name in ('trajectory.png', 'joint_tracking.png', 'momentum_phases.png'):
+        assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert '2 cycles' in result.stdout
+
+
+def test_analyze_experiment_refuses_bags_it_cannot_use(tmp_path):
+    empty = write_experiment_bag(tmp_path / 'empty', (np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2))))
+    result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.analyze_experiment',
+                             str(empty), str(tmp_path / 'missing')],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1
+    assert 'fewer than two /joint_states' in result.stderr and 'no bag at' in result.stderr
+
+
+def test_pose_series_interpolates_linearly():
+    series = PoseSeries(np.array([0.0, 1.0]), np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]]))
+    assert np.allclose(series.at(0.25), [0.25, 0.5, 0.75])
