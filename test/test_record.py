@@ -107,10 +107,24 @@ def test_every_topic_recorded_in_order_with_stamps(ros, tmp_path):
     assert read_experiment_metadata(bag) == {'gait': {'name': 'test'}}
 
 
+def test_robot_parameters_go_into_the_metadata(ros, tmp_path):
+    recorder = Recorder(parameter_overrides=[Parameter('output', value=str(tmp_path / 'bag')),
+                                             Parameter('m', value=2.5), Parameter('j0', value=0.125),
+                                             Parameter('gait', value='KD_VS_1')])
+    recorder.close()
+    metadata = read_experiment_metadata(tmp_path / 'bag')
+    assert metadata['robot']['m'] == 2.5 and metadata['robot']['j0'] == 0.125
+    assert metadata['gait'] == {'name': 'KD_VS_1'}
+    assert metadata['software']['snakeboard_gaits']
+
+
 def recorder_process(bag, topics, flush_period=0.05):
+    robot = bag.with_name('robot.yaml')
+    robot.write_text('/**:\n  ros__parameters:\n    m: 2.5\n    joint_names: [a, b]\n')
     return subprocess.Popen(
         [sys.executable, '-m', 'snakeboard_gaits.tools.record_experiment', '-o', str(bag),
-         '--topics', *[t for t, _ in topics], '--flush-period', str(flush_period), '--gait', 'sig'],
+         '--topics', *[t for t, _ in topics], '--flush-period', str(flush_period), '--gait', 'sig',
+         '--robot', str(robot)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -143,10 +157,13 @@ def test_signals_close_or_leave_readable_bag(ros, tmp_path, sig):
         bag, count = recover_bag(bag)
         assert count == MESSAGES_PER_TOPIC * len(topics)
     else:
-        assert process.returncode == 0, process.stderr.read()
-        assert 'bag closed' in process.stdout.read()
+        output = process.stdout.read() + process.stderr.read()
+        assert process.returncode == 0, output
+        assert 'bag closed' in output
     check_bag_contents(bag, topics, MESSAGES_PER_TOPIC)
-    assert read_experiment_metadata(bag)['gait'] == {'name': 'sig'}
+    metadata = read_experiment_metadata(bag)
+    assert metadata['gait'] == {'name': 'sig'}
+    assert metadata['robot']['m'] == 2.5 and metadata['robot']['joint_names'] == ['a', 'b']
 
 
 def test_existing_output_is_refused_and_kept(tmp_path):
@@ -156,7 +173,7 @@ def test_existing_output_is_refused_and_kept(tmp_path):
     result = subprocess.run(
         [sys.executable, '-m', 'snakeboard_gaits.tools.record_experiment', '-o', str(bag)],
         capture_output=True, text=True, timeout=60)
-    assert result.returncode == 1 and 'exists' in result.stderr
+    assert result.returncode == 2 and 'exists' in result.stderr
     assert sorted(p.name for p in bag.iterdir()) == ['keep.txt']
 
 

@@ -3,21 +3,22 @@
 Like ``ros2 bag record``, it subscribes to a topic once a publisher appears and matches the
 publishers' QoS (reliable only when every publisher is, so that nothing reliable is lost and best
 effort publishers still connect); the bag timestamp is the time of receipt on the node's clock (sim
-time with ``use_sim_time``). Parameters: ``output`` (bag directory, must not exist), ``topics``
-(names; types from the experiment list or the ROS graph), ``flush_period`` [s], ``depth``.
+time with ``use_sim_time``). Parameters: see :attr:`Recorder.PARAMETERS` (``recorder --help``).
 """
 import importlib
 import re
 from datetime import datetime, timezone
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.rosbag2 import WriterError
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
 
-from snakeboard_gaits.recording import EXPERIMENT_TOPICS, BagWriter, write_experiment_metadata
+from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, Param, ValidatedParameters, number,
+                                           positive, run)
+from snakeboard_gaits.recording import (EXPERIMENT_TOPICS, BagWriter, experiment_metadata, topic_names,
+                                        write_experiment_metadata)
 from snakeboard_gaits.recording.bag import BagClosedError
 
 _TYPE_NAME = re.compile(r'^([A-Za-z_]\w*)/msg/([A-Za-z_]\w*)$')
@@ -50,41 +51,67 @@ def _bag_qos(profile):
                avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
 
+def _at_least_one(value):
+    return None if value >= 1 else f'must be an integer >= 1, got {value}'
+
+
+def _topic_list(value):
+    if not value or not all(isinstance(name, str) and name for name in value):
+        return f'must be a non-empty list of topic names, got {list(value)}'
+    return None
+
+
 class Recorder(Node):
     """Writes every message of the configured topics into one bag.
 
     Parameters
     ----------
     metadata : dict, optional
-        Experiment description written to ``<bag>/experiment.yaml`` at start.
+        Experiment description written to ``<bag>/experiment.yaml``; by default one is built from
+        the ``gait`` parameter and the robot parameters (pass robot.yaml with ``--params-file``).
     **kwargs
         Passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
     """
 
+    PARAMETERS = [
+        Param('output', '', 'Bag directory to create (must not exist); default experiments/exp_<UTC>'),
+        Param('topics', topic_names(), 'Topics to record; types from the experiment list or the graph',
+              _topic_list, list),
+        Param('flush_period', 0.5, 'Seconds between chunk flushes: the most a crash loses', positive,
+              number),
+        Param('depth', 1000, 'Subscription queue depth (KeepLast)', _at_least_one, int),
+        Param('discovery_period', 0.1, 'Seconds between checks for new publishers', positive, number),
+        Param('gait', '', 'Name of the gait being run, for the experiment metadata'),
+    ] + COMMON_PARAMETERS
+
     def __init__(self, metadata=None, **kwargs):
         super().__init__('recorder', **kwargs)
-        self.declare_parameter('output', '')
-        self.declare_parameter('topics', [name for name, _ in EXPERIMENT_TOPICS])
-        self.declare_parameter('flush_period', 0.5)
-        self.declare_parameter('depth', 1000)
-        self.declare_parameter('discovery_period', 0.1)
-        output = self.get_parameter('output').value or default_bag_path()
-        self._depth = self.get_parameter('depth').value
-        if self._depth < 1:
-            raise ValueError(f'depth must be >= 1, got {self._depth}')
+        self.params = ValidatedParameters(self, self.PARAMETERS, apply=self._refuse_change)
+        values = self.params.values
+        self._depth = values['depth']
         known_types = dict(EXPERIMENT_TOPICS)
         self._pending = {self.resolve_topic_name(name): known_types.get(self.resolve_topic_name(name))
-                         for name in self.get_parameter('topics').value}
-        self.bag = BagWriter(output, flush_period=self.get_parameter('flush_period').value)
-        if metadata is not None:
-            write_experiment_metadata(self.bag.path, metadata)
+                         for name in values['topics']}
+        try:
+            self.bag = BagWriter(values['output'] or default_bag_path(),
+                                 flush_period=values['flush_period'])
+        except (OSError, WriterError) as error:     # e.g. the bag exists: nothing is overwritten
+            raise ValueError(f'cannot create the bag: {error}') from None
+        if metadata is None:
+            robot = {p.name: values[p.name] for p in COMMON_PARAMETERS}
+            metadata = experiment_metadata(gait={'name': values['gait']} if values['gait'] else None,
+                                           robot=robot)
+        write_experiment_metadata(self.bag.path, metadata)
         self._subscriptions_by_topic = {}
         # Also flush when messages stop coming, so a crash after the last message loses nothing.
         self._flusher = self.create_timer(self.bag.flush_period, self.bag.flush)
-        self._discovery = self.create_timer(self.get_parameter('discovery_period').value,
-                                            self._subscribe_discovered)
+        self._discovery = self.create_timer(values['discovery_period'], self._subscribe_discovered)
         self._subscribe_discovered()
         self.get_logger().info(f'recording {len(self._pending)} topics into {self.bag.path}')
+
+    def _refuse_change(self, values):
+        if values != self.params.values:
+            raise ValueError('the recorder\'s parameters are fixed while it records')
 
     @property
     def pending_topics(self):
@@ -130,39 +157,18 @@ class Recorder(Node):
         except BagClosedError:
             pass  # a message still in flight while close() ran: the recording has ended
 
-
     def close(self):
         """Stop recording and close the bag cleanly (summary and metadata.yaml)."""
         for subscription in self._subscriptions_by_topic.values():
             self.destroy_subscription(subscription)
         self._subscriptions_by_topic.clear()
         self._flusher.cancel()
-        self.bag.close()
-
-
-def record_until_shutdown(node):
-    """Spin ``node`` until SIGINT/SIGTERM, then close its bag and shut rclpy down.
-
-    Returns
-    -------
-    dict of str to int
-        Messages written per topic.
-    """
-    executor = MultiThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return node.message_counts
+        if self.bag.is_open:
+            self.bag.close()
+            self.get_logger().info(
+                f'bag closed: {self.bag.path} ({sum(self.bag.counts.values())} messages)')
 
 
 def main(args=None):
     """Run the recorder until SIGINT/SIGTERM, then close the bag."""
-    rclpy.init(args=args)
-    record_until_shutdown(Recorder())
+    return run(Recorder, args)
