@@ -326,6 +326,13 @@ class SetpointScheduler:
         self._segments = ramp
         return getattr(ramp[0], 'compromise', None)
 
+    def hold(self, t, r):
+        """Replace the plan by rest at ``r`` from ``t`` on (to carry a hold over to new limits)."""
+        reason = self._violation(np.zeros(1), np.reshape(r, (1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
+        if reason:
+            raise InfeasibleMotionError(f'cannot hold at {np.ravel(r).tolist()}: {reason}')
+        self._segments = [Hold(t, r)]
+
     def check_gait(self, gait):
         """Raise :class:`InfeasibleMotionError` unless one period of ``gait`` respects every limit."""
         t = np.linspace(0.0, gait.period, CHECK_SAMPLES)

@@ -1,0 +1,11 @@
+# The estimator (nodes/estimator.py). The model (system, m, j, R, H, m0, j0 or M, H, Jr, Jw) and the
+# joint names come from robot.yaml; load both: --params-file robot.yaml --params-file this.
+estimator:
+  ros__parameters:
+    initial_pose: [0.0, 0.0, 0.0]  # (x, y, theta) in odom where the prediction starts without mocap
+    max_gap: 0.1           # longest integrated time between two joint samples [s]; longer: rejected
+    publish_every: 1       # publish the prediction after every N accepted samples
+    path_every: 10         # every N-th published pose goes into predicted_path
+    path_length: 1000      # most poses kept in predicted_path
+    odom_frame: odom       # frame of the prediction and of measured_pose (REP 105)
+    base_frame: base_link

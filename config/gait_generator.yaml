@@ -1,0 +1,15 @@
+# The gait generator (nodes/gait_generator.py). Robot-wide values (joint names, limits, the model for
+# the singular-set check) come from robot.yaml; load both: --params-file robot.yaml --params-file this.
+gait_generator:
+  ros__parameters:
+    gait: KD_VS_1            # a name of the gait library (list_gaits); ignored when phi1/phi2 are set
+    phi1: ''                 # user gait: expressions in t, e.g. 'pi/8*sin(t)' (whitelisted, never eval)
+    phi2: ''
+    expression_period: 6.283185307179586   # period of the phi1/phi2 expressions in t [s]
+    period: 0.0              # duration of one cycle [s]; 0 keeps the gait's own (2 pi s for the paper's)
+    cycles: 0                # cycles to run, then ramp home; 0 = until ~/stop
+    amplitude_scale: 1.0     # scales the loop about its centre (a first run at 0.5 is cautious)
+    ramp_time: 2.0           # preferred blend duration into, between and out of gaits [s]
+    home: [0.0, 0.0]         # joint positions a stop returns to [rad]
+    rate: 200.0              # setpoint rate [Hz]
+    autostart: false         # start at once (the simulated robot); on the robot call ~/start

@@ -1,0 +1,296 @@
+"""Helpers every node shares: QoS profiles, joint matching, validated parameters, diagnostics, main().
+
+Only wiring lives here; the math stays in the pure layers.
+"""
+import argparse
+import math
+import os
+import sys
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
+
+# Setpoints: only the newest matters, a stale one is worse than a lost one. Reliable, so that a
+# subscriber with the default (reliable) QoS matches.
+SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# Measured joints: a short queue; the estimator rejects (and counts) what is too late to integrate.
+JOINT_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# Predicted poses, odometry and internals: reliable (recorded and compared offline).
+POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# The path: the newest one is kept for a late-joining RViz.
+PATH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Motion capture drivers publish best effort or reliable; a best-effort reader matches both.
+MEASURED_POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                               reliability=ReliabilityPolicy.BEST_EFFORT,
+                               durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+# Model parameters as in config/robot.yaml and simulate_gait's --param, per system.
+MODEL_PARAMETERS = {'vis': ('m', 'j', 'R', 'H', 'm0', 'j0'), 'os': ('M', 'H', 'Jr', 'Jw')}
+
+
+class JointMessageError(ValueError):
+    """A JointState that cannot be used; the text is ``'<kind>: <detail>'``."""
+
+
+def match_joints(msg, joint_names, need_velocity=True):
+    """Pick the configured joints out of a JointState by name.
+
+    Names may come in any order; extra names are ignored.
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.JointState
+    joint_names : sequence of str
+        The joints wanted, in model order.
+    need_velocity : bool
+        Refuse a message without velocities.
+
+    Returns
+    -------
+    positions, velocities : list of float
+        In the order of ``joint_names``; ``velocities`` is None when absent and not needed.
+
+    Raises
+    ------
+    JointMessageError
+        Missing or duplicated names, position/velocity arrays whose length differs from the names,
+        or non-finite values.
+    """
+    names = list(msg.name)
+    if len(set(names)) != len(names):
+        raise JointMessageError(f'duplicated names: {names}')
+    missing = [n for n in joint_names if n not in names]
+    if missing:
+        raise JointMessageError(f'missing joints: {missing} not in {names}')
+    if len(msg.position) != len(names):
+        raise JointMessageError(f'length mismatch: {len(msg.position)} positions for {len(names)} names')
+    has_velocity = len(msg.velocity) > 0
+    if has_velocity and len(msg.velocity) != len(names):
+        raise JointMessageError(f'length mismatch: {len(msg.velocity)} velocities for {len(names)} names')
+    if need_velocity and not has_velocity:
+        raise JointMessageError('no velocities: the estimator integrates measured velocities')
+    index = [names.index(n) for n in joint_names]
+    positions = [float(msg.position[i]) for i in index]
+    velocities = [float(msg.velocity[i]) for i in index] if has_velocity else None
+    if not all(math.isfinite(v) for v in positions + (velocities or [])):
+        raise JointMessageError(f'non-finite: positions {positions}, velocities {velocities}')
+    return positions, velocities
+
+
+def stamp_ns(stamp):
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+# --- parameters ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Param:
+    """A declared parameter: default, description and a check returning a reason when invalid.
+
+    ``check`` receives the value already converted by ``convert`` (e.g. an int from YAML to float).
+    """
+
+    name: str
+    default: object
+    description: str
+    check: Optional[Callable[[object], Optional[str]]] = None
+    convert: Callable[[object], object] = lambda value: value
+
+
+def number(value):
+    """Convert an int or float parameter value to float; refuse anything else."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f'expected a number, got {value!r}')
+    return float(value)
+
+
+def number_list(value):
+    """Convert a list of ints/floats to a list of float; refuse anything else."""
+    return [number(v) for v in value]
+
+
+def positive(value):
+    return None if math.isfinite(value) and value > 0 else f'must be positive and finite, got {value}'
+
+
+def non_negative(value):
+    return None if math.isfinite(value) and value >= 0 else f'must be >= 0 and finite, got {value}'
+
+
+def finite(value):
+    return None if math.isfinite(value) else f'must be finite, got {value}'
+
+
+def one_of(*choices):
+    """A check that accepts only ``choices``."""
+    return lambda value: None if value in choices else f'must be one of {list(choices)}, got {value!r}'
+
+
+def finite_list(length):
+    """A check for a list of ``length`` finite numbers."""
+    def check(value):
+        if len(value) != length or not all(math.isfinite(v) for v in value):
+            return f'must be {length} finite numbers, got {list(value)}'
+        return None
+    return check
+
+
+def joint_name_list(value):
+    names = list(value)
+    if len(names) != 2 or len(set(names)) != 2 or not all(names):
+        return f'must be two distinct non-empty joint names, got {names}'
+    return None
+
+
+COMMON_PARAMETERS = [
+    Param('joint_names', ['front_joint', 'rear_joint'], 'Joint names of phi1 and phi2, in that order',
+          joint_name_list, list),
+    Param('system', 'vis', 'Model: vis (variable inertia snakeboard) or os (original snakeboard)',
+          one_of('vis', 'os')),
+    Param('m', 1.0, 'VIS outer-link distal mass [kg]', positive, number),
+    Param('j', 0.04, 'VIS outer-link inertia [kg m^2]', non_negative, number),
+    Param('R', 0.2, 'VIS outer-link length, wheel axle to joint [m]', positive, number),
+    Param('H', 0.1, 'Half length of the centre link (VIS) or the board (OS) [m]', positive, number),
+    Param('m0', 0.0, 'VIS centre-link mass [kg]', non_negative, number),
+    Param('j0', 0.0, 'VIS centre-link inertia about its middle [kg m^2]', non_negative, number),
+    Param('M', 1.0, 'OS board mass [kg]', positive, number),
+    Param('Jr', 0.002, 'OS rotor inertia [kg m^2]', non_negative, number),
+    Param('Jw', 0.0005, 'OS wheel-set inertia [kg m^2]', non_negative, number),
+    Param('limits.position', 2.4, 'Joint angle limit |phi_i| [rad]', positive, number),
+    Param('limits.velocity', 4.0, 'Joint velocity limit [rad/s]', positive, number),
+    Param('limits.acceleration', 40.0, 'Joint acceleration limit [rad/s^2]', positive, number),
+    Param('limits.singular_margin', 0.05,
+          'Smallest allowed sine of the angle between the wheel constraints', non_negative, number),
+]
+
+
+class ValidatedParameters:
+    """Declares parameters on a node and validates every later change before it is accepted.
+
+    Start-up values (YAML, ``--ros-args -p``) are checked like later ones; an invalid start-up value
+    raises ``ValueError`` so the node does not come up with it. A change is accepted only if every
+    changed value passes its check and ``apply(values)`` (the node's reaction, given the complete new
+    set of values) does not raise ``ValueError``; otherwise it is rejected with the reason and
+    nothing changes.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    params : list of Param
+    apply : callable(dict) or None
+        Called with all values (converted) whenever a change passed the checks; raising
+        ``ValueError`` rejects the change with its message.
+    """
+
+    def __init__(self, node, params, apply=None):
+        self._params = {p.name: p for p in params}
+        self._apply = apply
+        self.values = {}
+        for p in params:
+            descriptor = ParameterDescriptor(description=p.description, dynamic_typing=True)
+            raw = node.declare_parameter(p.name, p.default, descriptor).value
+            self.values[p.name] = self._checked(p, raw)
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def __getitem__(self, name):
+        return self.values[name]
+
+    def _checked(self, param, raw):
+        try:
+            value = param.convert(raw)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f'parameter {param.name}: {error}') from None
+        reason = param.check(value) if param.check else None
+        if reason:
+            raise ValueError(f'parameter {param.name} {reason}')
+        return value
+
+    def _on_set(self, parameters):
+        candidate = dict(self.values)
+        try:
+            for parameter in parameters:
+                if parameter.name in self._params:
+                    candidate[parameter.name] = self._checked(self._params[parameter.name], parameter.value)
+            if self._apply is not None:
+                self._apply(candidate)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.values = candidate
+        return SetParametersResult(successful=True)
+
+
+def model_arguments(values):
+    """Return ``(system, {name: value})`` for ``make_model`` from validated parameter values."""
+    system = values['system']
+    return system, {name: values[name] for name in MODEL_PARAMETERS[system]}
+
+
+def build_model(values):
+    """Build the mechanics model named by the parameters; raise ``ValueError`` with the reason."""
+    from snakeboard_gaits.mechanics import make_model
+    system, kwargs = model_arguments(values)
+    try:
+        return make_model(system, **kwargs)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f'model {system} {kwargs}: {error}') from None
+
+
+# --- diagnostics ---------------------------------------------------------------------------------
+def diagnostic_status(name, level, message, values, hardware_id='snakeboard'):
+    """Build a DiagnosticStatus whose key/values are the items of ``values`` as text."""
+    return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
+                            values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
+
+
+# --- main ----------------------------------------------------------------------------------------
+def run(node_class, args=None):
+    """Console entry: ``--help``, init, construct ``node_class()``, spin until SIGINT/SIGTERM, clean up.
+
+    ``--help`` lists ``node_class.PARAMETERS``. A configuration error (``ValueError`` while
+    constructing) is printed and exits with status 2. The node's ``close()`` runs before it is
+    destroyed.
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
+    argv = list(sys.argv if args is None else args)
+    parameters = '\n'.join(f'  {p.name} (default {p.default!r}): {p.description}'
+                           for p in node_class.PARAMETERS)
+    parser = argparse.ArgumentParser(
+        prog=os.path.basename(argv[0]) if argv else node_class.__name__,
+        description=node_class.__doc__.strip().splitlines()[0],
+        epilog=f'ROS parameters (set with --ros-args -p NAME:=VALUE or --params-file):\n{parameters}',
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    try:
+        node = node_class()
+    except ValueError as error:
+        print(f'{parser.prog}: {error}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,310 @@
+"""The estimator node: predicts the board's motion from the measured joints with the reduced model.
+
+A thin shell around :class:`snakeboard_gaits.estimation.ReducedEstimator`. Time is the stamp of the
+`joint_states` messages (measurement time), never the arrival time. Outputs are stamped with the
+measurement time of the last integrated sample: `predicted_pose`, `predicted_odom`, `predicted_path`
+and `estimator_internals` (a JointState whose names say which number is which). With motion capture
+on `measured_pose` the prediction starts at (and `~/reset` returns to) the measured pose, and
+`pose_error` is measured minus predicted, in the odom frame, at the measured pose's stamp.
+"""
+import math
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
+                                           MEASURED_POSE_QOS, PATH_QOS, POSE_QOS, JointMessageError, Param,
+                                           ValidatedParameters, build_model, diagnostic_status, finite_list,
+                                           match_joints, number, number_list, positive, run, stamp_ns)
+
+INTERNAL_NAMES = ('rho', 'p',
+                  'zeta_x', 'zeta_y', 'zeta_theta',
+                  'geometric_x', 'geometric_y', 'geometric_theta',
+                  'dynamic_x', 'dynamic_y', 'dynamic_theta',
+                  'xi_x', 'xi_y', 'xi_theta',
+                  'margin')
+
+
+def whole(minimum):
+    """A check for an integer of at least ``minimum``."""
+    return lambda value: None if value >= minimum else f'must be an integer >= {minimum}, got {value}'
+
+
+ESTIMATOR_PARAMETERS = [
+    Param('initial_pose', [0.0, 0.0, 0.0], 'Pose (x, y, theta) in odom where the prediction starts '
+          'without motion capture [m, m, rad]', finite_list(3), number_list),
+    Param('max_gap', 0.1, 'Longest time between two joint samples that is integrated [s]; a longer '
+          'gap is rejected', positive, number),
+    Param('publish_every', 1, 'Publish the prediction after every N accepted samples', whole(1), int),
+    Param('path_every', 10, 'Add every N-th published pose to predicted_path (and publish it)', whole(1), int),
+    Param('path_length', 1000, 'Most poses kept in predicted_path', whole(2), int),
+    Param('odom_frame', 'odom', 'Frame of the prediction and of measured_pose (REP 105)'),
+    Param('base_frame', 'base_link', 'Body frame: middle of the centre link, x along it'),
+]
+# Changing these restarts the prediction (a new model or gap threshold).
+RESTART_PARAMETERS = ('system', 'm', 'j', 'R', 'H', 'm0', 'j0', 'M', 'Jr', 'Jw', 'max_gap')
+# Predicted poses kept to compare with motion-capture samples stamped in the past.
+HISTORY = 4000
+PENDING_MEASUREMENTS = 1000
+
+
+def yaw_to_quaternion(yaw, quaternion):
+    quaternion.x, quaternion.y = 0.0, 0.0
+    quaternion.z, quaternion.w = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+def quaternion_to_yaw(q):
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def wrap(angle):
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class ErrorStatistics:
+    """Running count, RMS and maximum of the position and heading errors."""
+
+    def __init__(self):
+        self.count, self._sq_position, self._sq_heading = 0, 0.0, 0.0
+        self.max_position, self.max_heading = 0.0, 0.0
+
+    def add(self, dx, dy, dtheta):
+        distance = math.hypot(dx, dy)
+        self.count += 1
+        self._sq_position += distance * distance
+        self._sq_heading += dtheta * dtheta
+        self.max_position = max(self.max_position, distance)
+        self.max_heading = max(self.max_heading, abs(dtheta))
+
+    def summary(self):
+        n = max(self.count, 1)
+        return {'error_samples': self.count,
+                'error_position_rms_m': f'{math.sqrt(self._sq_position / n):.6g}',
+                'error_position_max_m': f'{self.max_position:.6g}',
+                'error_heading_rms_rad': f'{math.sqrt(self._sq_heading / n):.6g}',
+                'error_heading_max_rad': f'{self.max_heading:.6g}'}
+
+
+class Estimator(Node):
+    """Integrates the reduced model from `joint_states`; publishes the predicted pose; ``~/reset``.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``, ``context``).
+    """
+
+    PARAMETERS = COMMON_PARAMETERS + ESTIMATOR_PARAMETERS
+
+    def __init__(self, node_name='estimator', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._core = None
+        self.params = ValidatedParameters(self, self.PARAMETERS, self._apply)
+        self._measured = None                  # (stamp ns, (x, y, theta)) of the newest measured pose
+        self._pending_measured = deque(maxlen=PENDING_MEASUREMENTS)
+        self._history = deque(maxlen=HISTORY)  # (t, x, y, theta) of integrated samples
+        self._path = deque(maxlen=self.params['path_length'])
+        self._rejected = {}                    # reason -> count, for messages the core never saw
+        self._last_rejection = ''
+        self._accepted_since_report = 0
+        self._last_report_ns = self.get_clock().now().nanoseconds
+        self._apply(self.params.values)
+        self._pose_pub = self.create_publisher(PoseStamped, 'predicted_pose', POSE_QOS)
+        self._odom_pub = self.create_publisher(Odometry, 'predicted_odom', POSE_QOS)
+        self._path_pub = self.create_publisher(Path, 'predicted_path', PATH_QOS)
+        self._internals_pub = self.create_publisher(JointState, 'estimator_internals', POSE_QOS)
+        self._error_pub = self.create_publisher(PoseStamped, 'pose_error', POSE_QOS)
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, JOINT_STATE_QOS)
+        self.create_subscription(PoseStamped, 'measured_pose', self._on_measured_pose, MEASURED_POSE_QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    # --- configuration ---------------------------------------------------------------------------
+    def _apply(self, values):
+        """Take validated values into effect; a new model or gap threshold restarts the prediction."""
+        old = self.params.values if self._core is not None else {}
+        if self._core is None or any(values[name] != old[name] for name in RESTART_PARAMETERS):
+            from snakeboard_gaits.estimation import ReducedEstimator
+            model = build_model(values)
+            self._core = ReducedEstimator(model, pose0=tuple(values['initial_pose']), max_gap=values['max_gap'])
+            self._reset_state()
+        if old and values['path_length'] != old['path_length']:
+            self._path = deque(self._path, maxlen=values['path_length'])
+
+    def _reset_state(self):
+        """Forget the time origin, the updates and the error statistics (the core is reset by the caller)."""
+        self._epoch_ns = None
+        self._since_publish = 0
+        self._publishes = 0
+        self._errors = ErrorStatistics()
+        self._history.clear()
+        self._pending_measured.clear()
+
+    def reset(self):
+        """Restart the prediction: momentum zero, pose the newest measured one (else initial_pose).
+
+        Returns
+        -------
+        str
+            Where the prediction restarts.
+        """
+        pose = self._measured[1] if self._measured is not None else tuple(self.params['initial_pose'])
+        self._core.reset(pose=pose)
+        self._reset_state()
+        source = 'measured pose' if self._measured is not None else 'initial_pose'
+        return f'prediction restarts at rest at ({pose[0]:.4f}, {pose[1]:.4f}, {pose[2]:.4f}) ({source})'
+
+    def _on_reset(self, request, response):
+        response.success, response.message = True, self.reset()
+        self.get_logger().info(response.message)
+        return response
+
+    # --- input -----------------------------------------------------------------------------------
+    def _reject(self, reason):
+        kind = reason.split(':')[0]
+        self._rejected[kind] = self._rejected.get(kind, 0) + 1
+        self._last_rejection = reason
+        self.get_logger().warning(f'joint_states sample rejected: {reason}', throttle_duration_sec=2.0)
+
+    def _on_joint_states(self, msg):
+        try:
+            r, rdot = match_joints(msg, self.params['joint_names'], need_velocity=True)
+        except JointMessageError as error:
+            self._reject(str(error))
+            return
+        stamp = stamp_ns(msg.header.stamp)
+        if stamp == 0:
+            self._reject('unstamped: header.stamp is zero')
+            return
+        if self._epoch_ns is None:
+            self._start(stamp)
+        reason = self._core.push((stamp - self._epoch_ns) * 1e-9, np.array(r), np.array(rdot))
+        if reason:
+            self._last_rejection = reason
+            self.get_logger().warning(f'joint_states sample rejected: {reason}', throttle_duration_sec=2.0)
+            return
+        self._accepted_since_report += 1
+        self._since_publish += 1
+        if self._since_publish >= self.params['publish_every']:
+            self._since_publish = 0
+            self._update()
+
+    def _start(self, stamp):
+        """First sample after start or reset: it sets the time origin; align to motion capture."""
+        self._epoch_ns = stamp
+        if self._measured is not None:
+            self._core.reset(pose=self._measured[1])
+
+    def _on_measured_pose(self, msg):
+        position, orientation = msg.pose.position, msg.pose.orientation
+        pose = (position.x, position.y, quaternion_to_yaw(orientation))
+        if not all(math.isfinite(v) for v in pose):
+            self.get_logger().warning('measured_pose with non-finite values ignored', throttle_duration_sec=5.0)
+            return
+        if msg.header.frame_id and msg.header.frame_id != self.params['odom_frame']:
+            self.get_logger().warning(f'measured_pose in frame {msg.header.frame_id!r}, expected '
+                                      f'{self.params["odom_frame"]!r}; compared as is', throttle_duration_sec=10.0)
+        self._measured = (stamp_ns(msg.header.stamp), pose)
+        if self._epoch_ns is not None:
+            self._pending_measured.append(self._measured)
+            self._compare_measured()
+
+    # --- output ----------------------------------------------------------------------------------
+    def _update(self):
+        """Integrate what was pushed and publish the prediction at the last sample's stamp."""
+        self._core.flush()
+        state = self._core.state
+        stamp = self._to_stamp(state.t)
+        x, y, theta = (float(v) for v in state.pose)
+        self._history.append((state.t, x, y, theta))
+
+        pose = PoseStamped()
+        pose.header.stamp, pose.header.frame_id = stamp, self.params['odom_frame']
+        pose.pose.position.x, pose.pose.position.y = x, y
+        yaw_to_quaternion(theta, pose.pose.orientation)
+        self._pose_pub.publish(pose)
+
+        odom = Odometry(header=pose.header, child_frame_id=self.params['base_frame'])
+        odom.pose.pose = pose.pose
+        xi = [float(v) for v in state.xi]
+        odom.twist.twist.linear.x, odom.twist.twist.linear.y, odom.twist.twist.angular.z = xi
+        self._odom_pub.publish(odom)
+
+        values = [state.rho, state.p, *state.zeta, *state.geometric, *state.dynamic, *state.xi, state.margin]
+        internals = JointState(name=list(INTERNAL_NAMES), position=[float(v) for v in values])
+        internals.header = pose.header
+        self._internals_pub.publish(internals)
+
+        self._publishes += 1
+        if self._publishes % self.params['path_every'] == 0:
+            self._path.append(pose)
+            self._path_pub.publish(Path(header=pose.header, poses=list(self._path)))
+        self._compare_measured()
+
+    def _compare_measured(self):
+        """Publish measured - predicted for every pending measured pose the prediction has reached."""
+        if not self._history:
+            return
+        times = None
+        while self._pending_measured:
+            stamp, (xm, ym, thm) = self._pending_measured[0]
+            t = (stamp - self._epoch_ns) * 1e-9
+            if t > self._history[-1][0]:
+                return                                 # the prediction has not reached it yet
+            self._pending_measured.popleft()
+            if t < self._history[0][0]:
+                continue                               # older than the kept prediction
+            if times is None:
+                history = np.array(self._history)
+                times = history[:, 0]
+            predicted = [np.interp(t, times, history[:, k]) for k in (1, 2, 3)]
+            dx, dy, dtheta = xm - predicted[0], ym - predicted[1], wrap(thm - predicted[2])
+            self._errors.add(dx, dy, dtheta)
+            error = PoseStamped()
+            error.header.stamp.sec, error.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            error.header.frame_id = self.params['odom_frame']
+            error.pose.position.x, error.pose.position.y = dx, dy
+            yaw_to_quaternion(dtheta, error.pose.orientation)
+            self._error_pub.publish(error)
+
+    def _publish_diagnostics(self):
+        now = self.get_clock().now().nanoseconds
+        rate = self._accepted_since_report / max((now - self._last_report_ns) * 1e-9, 1e-9)
+        self._accepted_since_report, self._last_report_ns = 0, now
+        counters = dict(self._core.counters)
+        values = {'input_rate_hz': f'{rate:.1f}', **{f'core_{k}': v for k, v in counters.items()},
+                  **{f'rejected_message: {k}': v for k, v in self._rejected.items()},
+                  'last_rejection': self._last_rejection, **self._errors.summary()}
+        level, message = DiagnosticStatus.OK, 'running' if self._epoch_ns is not None else 'waiting for joint_states'
+        if self._epoch_ns is not None:
+            margin = float(self._core.state.margin)
+            values['singular_margin'] = f'{margin:.4g}'
+            if margin < self.params['limits.singular_margin']:
+                level, message = DiagnosticStatus.WARN, f'near the singular set (margin {margin:.3g})'
+        if self._last_rejection and level == DiagnosticStatus.OK:
+            level, message = DiagnosticStatus.WARN, f'rejected samples; last: {self._last_rejection}'
+            self._last_rejection = ''
+        array = DiagnosticArray(status=[diagnostic_status(f'{self.get_name()}: prediction', level, message,
+                                                          values)])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(array)
+
+    def _to_stamp(self, t):
+        stamp = PoseStamped().header.stamp
+        stamp.sec, stamp.nanosec = divmod(self._epoch_ns + int(round(t * 1e9)), 1_000_000_000)
+        return stamp
+
+    def close(self):
+        """Nothing to release: the estimator commands nothing."""
+
+
+def main(args=None):
+    """Console entry point: ``estimator [--ros-args ...]``."""
+    return run(Estimator, args)
