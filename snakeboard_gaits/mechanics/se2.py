@@ -1,0 +1,54 @@
+"""SE(2): poses g = (x, y, theta), body velocities xi = (v1, v2, omega), with g_dot = g xi (left-invariant)."""
+import numpy as np
+
+
+def body_to_global(theta, xi):
+    """Global velocity (x_dot, y_dot, theta_dot) of body velocity ``xi`` at heading ``theta``.
+
+    Vectorised: ``theta`` has shape (...), ``xi`` shape (..., 3).
+    """
+    theta = np.asarray(theta, dtype=float)
+    xi = np.asarray(xi, dtype=float)
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([c * xi[..., 0] - s * xi[..., 1], s * xi[..., 0] + c * xi[..., 1], xi[..., 2]],
+                    axis=-1)
+
+
+def global_to_body(theta, g_dot):
+    """Inverse of :func:`body_to_global`."""
+    return body_to_global(-np.asarray(theta, dtype=float), g_dot)
+
+
+def exp(xi, dt=1.0):
+    """Group exponential: the relative pose reached by holding body velocity ``xi`` for ``dt``.
+
+    Exact, including the straight-line limit omega -> 0 (series below |omega dt| < 1e-4).
+    """
+    v1, v2, w = (float(c) * dt for c in xi)
+    if abs(w) < 1e-4:
+        # Taylor series of sin(w)/w and (1 - cos(w))/w, error below 1e-18.
+        a = 1.0 - w * w / 6.0
+        b = w / 2.0 - w ** 3 / 24.0
+    else:
+        a = np.sin(w) / w
+        b = (1.0 - np.cos(w)) / w
+    return np.array([a * v1 - b * v2, b * v1 + a * v2, w])
+
+
+def compose(g, h):
+    """Group product g h: pose ``h`` (given relative to ``g``) expressed in the frame ``g`` is given in."""
+    x, y, th = g
+    c, s = np.cos(th), np.sin(th)
+    return np.array([x + c * h[0] - s * h[1], y + s * h[0] + c * h[1], th + h[2]])
+
+
+def inverse(g):
+    """Group inverse: compose(g, inverse(g)) is the identity."""
+    x, y, th = g
+    c, s = np.cos(th), np.sin(th)
+    return np.array([-c * x - s * y, s * x - c * y, -th])
+
+
+def wrap_angle(a):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
