@@ -1,0 +1,103 @@
+"""Launch files and node parameter files: what they name exists, is installed, and is declared.
+
+`launch` is not installable here, so the launch files are read as Python syntax trees.
+"""
+import ast
+
+import pytest
+import yaml
+
+from ros_helpers import CONFIG, REPO
+from snakeboard_gaits.nodes.common import COMMON_PARAMETERS
+from snakeboard_gaits.nodes.estimator import Estimator
+from snakeboard_gaits.nodes.gait_generator import GaitGenerator
+
+PACKAGE = 'snakeboard_gaits'
+LAUNCH = REPO / 'launch'
+INSTALL = REPO / 'install' / PACKAGE
+LAUNCH_FILES = ['robot.launch.py', 'sim.launch.py']
+
+
+def keyword_strings(path, keyword):
+    """String constants passed as ``keyword=`` to any call in the file."""
+    tree = ast.parse(path.read_text())
+    return {kw.value.value for node in ast.walk(tree) if isinstance(node, ast.Call) for kw in node.keywords
+            if kw.arg == keyword and isinstance(kw.value, ast.Constant)}
+
+
+def string_constants(path):
+    return {node.value for node in ast.walk(ast.parse(path.read_text()))
+            if isinstance(node, ast.Constant) and isinstance(node.value, str)}
+
+
+def console_scripts():
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(getattr(t, 'id', '') == 'CONSOLE_SCRIPTS' for t in node.targets):
+            return {ast.literal_eval(e).split('=')[0].strip() for e in node.value.elts}
+    raise AssertionError('setup.py has no CONSOLE_SCRIPTS')
+
+
+def declared_arguments(path):
+    tree = ast.parse(path.read_text())
+    return {node.args[0].value for node in ast.walk(tree) if isinstance(node, ast.Call)
+            and getattr(node.func, 'id', '') == 'DeclareLaunchArgument' and isinstance(node.args[0], ast.Constant)}
+
+
+def test_every_executable_the_launch_files_run_is_a_console_script_and_installed():
+    executables = set().union(*(keyword_strings(LAUNCH / f, 'executable') for f in LAUNCH_FILES))
+    assert {'gait_generator', 'estimator', 'can_bridge_node', 'motor_sim', 'plant_sim'} <= executables
+    missing = sorted(executables - console_scripts())
+    assert not missing, f'launch files run executables setup.py does not define: {missing}'
+    if not INSTALL.exists():
+        pytest.skip('install/ not built (run scripts/setup)')
+    not_installed = sorted(e for e in executables if not (INSTALL / 'lib' / PACKAGE / e).exists())
+    assert not not_installed, f'not installed (rerun scripts/setup): {not_installed}'
+
+
+def test_every_file_the_launch_files_name_exists_and_is_installed():
+    named = {s for f in LAUNCH_FILES for s in string_constants(LAUNCH / f) if s.endswith(('.yaml', '.launch.py'))}
+    assert {'robot.yaml', 'gait_generator.yaml', 'estimator.yaml', 'robot.launch.py'} <= named
+    for name in named:
+        folder = 'launch' if name.endswith('.py') else 'config'
+        assert (REPO / folder / name).exists(), name
+        if INSTALL.exists():
+            assert (INSTALL / 'share' / PACKAGE / folder / name).exists(), f'{name} not installed'
+
+
+def test_sim_launch_forwards_only_arguments_robot_launch_declares():
+    forwarded = declared_arguments(LAUNCH / 'sim.launch.py') or set()
+    tree = ast.parse((LAUNCH / 'sim.launch.py').read_text())
+    forwarded |= {key.value for node in ast.walk(tree) if isinstance(node, ast.Dict) for key in node.keys
+                  if isinstance(key, ast.Constant)}
+    robot_arguments = declared_arguments(LAUNCH / 'robot.launch.py')
+    assert {'gait', 'can_interface', 'can_channel', 'record', 'sim'} <= robot_arguments
+    assert forwarded - {'sim'} <= robot_arguments and 'sim' in forwarded
+
+
+@pytest.mark.parametrize('node_class, file_name, node_name', [
+    (GaitGenerator, 'gait_generator.yaml', 'gait_generator'), (Estimator, 'estimator.yaml', 'estimator')])
+def test_parameter_files_set_only_declared_parameters_with_valid_values(node_class, file_name, node_name):
+    values = yaml.safe_load((CONFIG / file_name).read_text())[node_name]['ros__parameters']
+    declared = {p.name: p for p in node_class.PARAMETERS}
+    assert set(values) <= set(declared), sorted(set(values) - set(declared))
+    for name, value in values.items():
+        param = declared[name]
+        converted = param.convert(value)
+        assert param.check is None or param.check(converted) is None, (name, value)
+
+
+def flatten(tree, prefix=''):
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            yield from flatten(value, f'{prefix}{key}.')
+        else:
+            yield f'{prefix}{key}', value
+
+
+def test_robot_yaml_provides_every_shared_parameter_with_a_valid_value():
+    values = dict(flatten(yaml.safe_load((CONFIG / 'robot.yaml').read_text())['/**']['ros__parameters']))
+    for param in COMMON_PARAMETERS:
+        assert param.name in values, f'robot.yaml lacks {param.name}'
+        converted = param.convert(values[param.name])
+        assert param.check is None or param.check(converted) is None, (param.name, values[param.name])
