@@ -39,12 +39,6 @@ class BodyPoint:
     length: float = 0.0
     sign: float = 1.0
 
-    def kinematics(self, r):
-        """Return the body position b and its first and second derivatives by ``r[joint]``."""
-        phi = r[self.joint]
-        arm = self.sign * self.length * np.array([np.cos(phi), np.sin(phi)])
-        return np.asarray(self.offset, dtype=float) + arm, np.array([-arm[1], arm[0]]), -arm
-
 
 @dataclass(frozen=True)
 class PointMass:
@@ -70,17 +64,18 @@ class Wheel:
     coeffs: tuple
 
 
-def _perp(v):
-    """Rotate a planar vector by +90 degrees."""
-    return np.array([-v[1], v[0]])
+def _cross(a, b):
+    """Cross product of two 3-vectors (np.cross costs tens of microseconds at this size)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _constraint_margin(theta, constraint):
-    """Sine of the angle between the two wheel constraints written on the body velocity."""
-    cth, sth = np.cos(theta), np.sin(theta)
-    to_global = np.array([[cth, -sth, 0.0], [sth, cth, 0.0], [0.0, 0.0, 1.0]])
-    w1, w2 = constraint[:, :3] @ to_global
-    return np.linalg.norm(np.cross(w1, w2)) / (np.linalg.norm(w1) * np.linalg.norm(w2))
+def _constraint_margin(constraint):
+    """Sine of the angle between the two wheel constraints on the base velocity.
+
+    The body-frame rows differ from these global ones by a rotation, which keeps the angle.
+    """
+    w1, w2 = constraint[0, :3], constraint[1, :3]
+    return np.sqrt(np.dot(*[_cross(w1, w2)] * 2) / (np.dot(w1, w1) * np.dot(w2, w2)))
 
 
 @dataclass
@@ -128,23 +123,38 @@ class FullModel:
         self.masses = tuple(masses)
         self.rotors = tuple(rotors)
         self.wheels = tuple(wheels)
-        self._rotor_rows = [np.concatenate(([0.0, 0.0, 1.0], np.asarray(rt.coeffs, float)))
-                            for rt in self.rotors]
+        # Every point that moves (masses first, then wheels) as arrays: b = offset + arm (cos, sin).
+        points = [part.point for part in self.masses] + [wheel.point for wheel in self.wheels]
+        self._offset = np.array([point.offset for point in points], dtype=float)
+        self._arm = np.array([point.sign * point.length for point in points], dtype=float)
+        self._joint = np.array([point.joint for point in points])
+        self._mass = np.array([part.mass for part in self.masses], dtype=float)
+        self._wheel_coeffs = np.array([wheel.coeffs for wheel in self.wheels], dtype=float)
+        self._rotor_mass = np.zeros((5, 5))
+        for rotor in self.rotors:
+            row = np.concatenate(([0.0, 0.0, 1.0], np.asarray(rotor.coeffs, dtype=float)))
+            self._rotor_mass += rotor.inertia * np.outer(row, row)
 
-    # --- kinematics of one point: global Jacobian and velocity-product acceleration -------------
-    @staticmethod
-    def _point_terms(point, q, qdot):
+    def _point_terms(self, q, qdot):
+        """Global Jacobians (P, 2, 5) of all points and their velocity-product accelerations (P, 2)."""
         cth, sth = np.cos(q[2]), np.sin(q[2])
-        rot = np.array([[cth, -sth], [sth, cth]])
-        b, db, ddb = point.kinematics(q[3:])
-        gb, gdb, gddb = rot @ b, rot @ db, rot @ ddb
-        jac = np.zeros((2, 5))
-        jac[:, :2] = np.eye(2)
-        jac[:, 2] = _perp(gb)
-        jac[:, 3 + point.joint] += gdb
-        thetadot, phidot = qdot[2], qdot[3 + point.joint]
-        # d2/dt2 (R(theta) b(phi)) without the qddot terms: centripetal, Coriolis, link curvature.
-        bias = -thetadot**2 * gb + 2.0 * thetadot * phidot * _perp(gdb) + phidot**2 * gddb
+        rot_t = np.array([[cth, sth], [-sth, cth]])
+        phi, phidot = q[3 + self._joint], qdot[3 + self._joint]
+        count = len(phi)
+        arm = np.empty((count, 2))
+        arm[:, 0], arm[:, 1] = self._arm * np.cos(phi), self._arm * np.sin(phi)
+        gb = (self._offset + arm) @ rot_t
+        garm = arm @ rot_t
+        # Rotating by +90 degrees: perp(x, y) = (-y, x); d b / d phi_joint = perp(arm).
+        jac = np.zeros((count, 2, 5))
+        jac[:, 0, 0] = jac[:, 1, 1] = 1.0
+        jac[:, 0, 2], jac[:, 1, 2] = -gb[:, 1], gb[:, 0]
+        jac[np.arange(count), 0, 3 + self._joint] = -garm[:, 1]
+        jac[np.arange(count), 1, 3 + self._joint] = garm[:, 0]
+        # d2/dt2 (R(theta) b(phi)) without the qddot terms: centripetal, Coriolis (2 thetadot
+        # phidot perp(perp(arm)) = -2 thetadot phidot arm) and link curvature (-phidot^2 arm).
+        thetadot = qdot[2]
+        bias = -thetadot**2 * gb - (2.0 * thetadot * phidot + phidot**2)[:, None] * garm
         return jac, bias
 
     def terms(self, q, qdot):
@@ -157,26 +167,20 @@ class FullModel:
         """
         q = np.asarray(q, dtype=float)
         qdot = np.asarray(qdot, dtype=float)
-        mass = np.zeros((5, 5))
-        bias = np.zeros(5)
-        for part in self.masses:
-            jac, acc = self._point_terms(part.point, q, qdot)
-            mass += part.mass * jac.T @ jac
-            bias += part.mass * jac.T @ acc
-        for part, row in zip(self.rotors, self._rotor_rows):
-            mass += part.inertia * np.outer(row, row)
-        constraint = np.zeros((2, 5))
-        constraint_bias = np.zeros(2)
-        for i, wheel in enumerate(self.wheels):
-            jac, acc = self._point_terms(wheel.point, q, qdot)
-            coeffs = np.asarray(wheel.coeffs, dtype=float)
-            alpha = q[2] + coeffs @ q[3:]
-            along = np.array([np.cos(alpha), np.sin(alpha)])
-            normal = _perp(along)
-            constraint[i] = normal @ jac
-            # d/dt (normal . v) = normal . a + normal_dot . v, normal_dot = -alpha_dot * along.
-            alphadot = qdot[2] + coeffs @ qdot[3:]
-            constraint_bias[i] = normal @ acc - alphadot * (along @ (jac @ qdot))
+        jac, acc = self._point_terms(q, qdot)
+        n = len(self._mass)
+        mass = self._rotor_mass + np.einsum('p,pki,pkj->ij', self._mass, jac[:n], jac[:n])
+        bias = np.einsum('p,pki,pk->i', self._mass, jac[:n], acc[:n])
+        alpha = q[2] + self._wheel_coeffs @ q[3:]
+        alphadot = qdot[2] + self._wheel_coeffs @ qdot[3:]
+        cos_a, sin_a = np.cos(alpha), np.sin(alpha)
+        wheel_jac, wheel_acc = jac[n:], acc[n:]
+        # Normal (-sin a, cos a) to the rolling direction (cos a, sin a): no side slip.
+        constraint = -sin_a[:, None] * wheel_jac[:, 0] + cos_a[:, None] * wheel_jac[:, 1]
+        # d/dt (normal . v) = normal . a + normal_dot . v, normal_dot = -alpha_dot * along.
+        velocity = wheel_jac @ qdot
+        constraint_bias = (-sin_a * wheel_acc[:, 0] + cos_a * wheel_acc[:, 1]
+                           - alphadot * (cos_a * velocity[:, 0] + sin_a * velocity[:, 1]))
         return mass, bias, constraint, constraint_bias
 
     def kinetic_energy(self, q, qdot):
@@ -186,10 +190,10 @@ class FullModel:
 
     def margin(self, q):
         """Sine of the angle between the two wheel constraints on the body velocity (0: singular)."""
-        return _constraint_margin(q[2], self.terms(q, np.zeros(5))[2])
+        return _constraint_margin(self.terms(q, np.zeros(5))[2])
 
     def _check_regular(self, q, constraint):
-        margin = _constraint_margin(q[2], constraint)
+        margin = _constraint_margin(constraint)
         if not margin >= SINGULAR_MARGIN:
             raise SingularConstraintError(
                 f'wheel constraints dependent at phi = ({q[3]:.6g}, {q[4]:.6g}) rad '
@@ -250,7 +254,7 @@ class FullModel:
         mass, _, constraint, _ = self.terms(q, np.zeros(5))
         self._check_regular(q, constraint)
         rdot = np.asarray(rdot, dtype=float)
-        free = np.cross(constraint[0, :3], constraint[1, :3])
+        free = _cross(constraint[0, :3], constraint[1, :3])
         system = np.vstack((constraint[:, :3], free @ mass[:3, :3]))
         rhs = -np.concatenate((constraint[:, 3:] @ rdot, [free @ mass[:3, 3:] @ rdot]))
         return np.linalg.solve(system, rhs)
