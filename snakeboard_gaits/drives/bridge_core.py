@@ -1,0 +1,533 @@
+"""The CAN bridge without ROS: safety layers between joint setpoints and two motor controllers.
+
+Layers, in the order a setpoint meets them:
+
+1. validation: unknown joint names, duplicate names, non-finite values reject the whole message;
+2. clamp to the joint limits and a slew-rate limiter (velocity and acceleration limits): the motor
+   never sees a step;
+3. command timeout: no fresh setpoint for ``hold_after`` -> hold (decelerate to the stopping point);
+   for ``disable_after`` -> disable both drives (until ``recover``);
+4. per-drive feedback staleness (> ``feedback_timeout``), an EMCY / axis error, a drive leaving its
+   enabled state, or a bus error (error frame, send or receive failure, the receive thread dying)
+   -> fault: both drives quick stop in the same control period; bus errors also reopen the bus, at
+   most once per ``reopen_interval``;
+5. ``estop`` (immediate quick stop, latched) and ``recover`` (clear faults, re-enable holding the
+   measured position).
+
+The core is single-threaded by design behind one lock: :class:`BridgeRunner` (or a test, with an
+injected clock) calls :meth:`BridgeCore.receive` / :meth:`BridgeCore.tick`; other threads only call
+the short public methods.
+"""
+import collections
+import enum
+import math
+import struct
+import threading
+import time
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from snakeboard_gaits.drives import cia402, odrive
+from snakeboard_gaits.drives.bus import BusLoad, BusPort, describe_error_frame
+from snakeboard_gaits.drives.interface import Command, DriveNotAnswering
+
+PROTOCOL_CLASSES = {'cia402': cia402.Cia402Protocol, 'odrive': odrive.ODriveProtocol}
+
+
+class State(enum.Enum):
+    """Bridge states; only ACTIVE and HOLD accept setpoints."""
+
+    CLOSED = 'closed'
+    INACTIVE = 'inactive'
+    RECOVERING = 'recovering'
+    ENABLING = 'enabling'
+    ACTIVE = 'active'
+    HOLD = 'hold'
+    TIMED_OUT = 'timed out'
+    FAULT = 'fault'
+    ESTOP = 'estop'
+
+
+GOAL_OF_STATE = {State.INACTIVE: 'disable', State.RECOVERING: 'fault_reset', State.ENABLING: 'enable',
+                 State.ACTIVE: 'enable', State.HOLD: 'enable', State.TIMED_OUT: 'disable',
+                 State.FAULT: 'quick_stop', State.ESTOP: 'quick_stop'}
+STOPPED_STATES = (State.INACTIVE, State.TIMED_OUT, State.FAULT, State.ESTOP)
+
+
+class SetpointRejected(ValueError):
+    """A setpoint message was refused; the message says why. Nothing of it was applied."""
+
+
+class SlewLimiter:
+    """Clamp to position limits, then follow with bounded velocity and acceleration.
+
+    Each step moves towards the goal on the discrete braking curve (about sqrt(2 a |e|); or reaches
+    it in one period when that is slower), on top of the goal's velocity feed-forward; the commanded velocity
+    changes by at most ``acceleration * dt`` per step and never exceeds ``velocity``.
+    """
+
+    def __init__(self, n, position, velocity, acceleration, dt):
+        self.limits = (position, velocity, acceleration)
+        self.dt = dt
+        self.p = np.zeros(n)
+        self.v = np.zeros(n)
+
+    def reset(self, positions):
+        """Start at rest at ``positions``."""
+        self.p = np.clip(np.asarray(positions, dtype=float), -self.limits[0], self.limits[0])
+        self.v = np.zeros_like(self.p)
+
+    def stopping_point(self):
+        """Where the commanded motion comes to rest when braking at full deceleration now."""
+        return np.clip(self.p + self.v * np.abs(self.v) / (2 * self.limits[2]), -self.limits[0], self.limits[0])
+
+    def step(self, goal_p, goal_v):
+        """Advance one period towards ``goal_p`` with feed-forward ``goal_v``; return (p, v)."""
+        pmax, vmax, amax = self.limits
+        target = np.clip(goal_p, -pmax, pmax)
+        ff = np.where(np.abs(goal_p) > pmax, 0.0, np.clip(goal_v, -vmax, vmax))
+        e = target - self.p
+        # The fastest speed from which a stop within |e| is possible in steps of dt (discrete braking).
+        step = amax * self.dt
+        braking = step * (np.sqrt(0.25 + 2 * np.abs(e) / (step * self.dt)) - 0.5)
+        feedback = np.sign(e) * np.minimum(braking, np.abs(e) / self.dt)
+        wanted = np.clip(ff + feedback, -vmax, vmax)
+        self.v = self.v + np.clip(wanted - self.v, -amax * self.dt, amax * self.dt)
+        self.p = np.clip(self.p + self.v * self.dt, -pmax, pmax)
+        return self.p.copy(), self.v.copy()
+
+
+@dataclass(frozen=True)
+class DriveReport:
+    """What diagnostics say about one drive."""
+
+    joint: str
+    node_id: int
+    state: str
+    enabled: bool
+    fault: bool
+    error_code: int
+    text: str
+    feedback_age: float
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A consistent view of the bridge for joint_states and diagnostics."""
+
+    stamp: float
+    state: State
+    reason: str
+    names: tuple
+    position: tuple
+    velocity: tuple
+    effort: tuple
+    have_feedback: bool
+    command: tuple
+    drives: tuple
+    counters: dict
+    frames_per_s: float
+    bus_load_percent: float
+    events: tuple
+
+
+class BridgeCore:
+    """Setpoints in, frames out, feedback in, joint states out; see the module docstring.
+
+    Parameters
+    ----------
+    config : BridgeConfig
+        Validated configuration.
+    clock : callable
+        Monotonic time [s]; tests inject a stepped clock.
+    bus_factory : callable
+        Opens a python-can bus from ``config.bus`` (``can.Bus`` by default).
+    """
+
+    def __init__(self, config, clock=time.monotonic, bus_factory=can.Bus):
+        self.config = config
+        self.clock = clock
+        self.port = BusPort(config.bus, bus_factory)
+        self.lock = threading.RLock()
+        self.transmissions = list(config.transmissions)
+        n = len(config.joints)
+        self.limiter = SlewLimiter(n, config.position_limit, config.velocity_limit,
+                                   config.acceleration_limit, config.control_period)
+        self.goal_p = np.zeros(n)
+        self.goal_v = np.zeros(n)
+        self.protocol = None
+        self.drives = []
+        self.state = State.CLOSED
+        self.reason = 'bus closed'
+        self.counters = collections.Counter()
+        self.events = collections.deque(maxlen=20)
+        self.load = BusLoad()
+        self._bus_broken = None
+        self._last_reopen = -math.inf
+        self._last_setpoint = None
+        self._deadline = None
+        self._next_heartbeat = -math.inf
+        self._configured_at = None
+        self._ticks = 0
+
+    # ---- life cycle -------------------------------------------------------------------------------
+
+    def open(self):
+        """Open the bus and create the drives (no traffic yet). Raises can.CanError / OSError."""
+        with self.lock:
+            self.port.open()
+            self.protocol = PROTOCOL_CLASSES[self.config.protocol](self.port, self.config.drive_settings)
+            self.drives = [self.protocol.make_drive(joint, node_id)
+                           for joint, node_id in zip(self.config.joints, self.config.node_ids)]
+            self._bus_broken = None
+            self._set_state(State.INACTIVE, 'bus open, drives not configured')
+
+    def configure_drives(self):
+        """Check each controller answers and configure it; bounded by the configured timeouts.
+
+        Frames must be received meanwhile (a running :class:`BridgeRunner`). Raises
+        :class:`DriveNotAnswering` naming the first silent controller.
+        """
+        for drive in self.drives:
+            drive.configure()
+        with self.lock:
+            self._configured_at = self.clock()
+            self._event('drives configured: ' + ', '.join(f'{d.joint} (node {d.node_id})' for d in self.drives))
+
+    def activate(self):
+        """Clear faults, enable both drives and hold the measured position (progresses in ticks)."""
+        with self.lock:
+            self._start_recovery('activate')
+
+    def deactivate(self):
+        """Disable both drives (power stage off); setpoints are refused until activated again."""
+        with self.lock:
+            if self.state is not State.CLOSED:
+                self._set_state(State.INACTIVE, 'deactivated')
+
+    def close(self):
+        """Send the disable frames once, then close the bus."""
+        with self.lock:
+            if self.port.is_open:
+                self.stop_now('disable')
+                self._send_all(self.protocol.shutdown_frames())
+            self.port.close()
+            self._set_state(State.CLOSED, 'bus closed')
+
+    def stop_now(self, goal='quick_stop'):
+        """Send ``goal`` frames to every drive at once (signal handlers, estop); errors are counted."""
+        with self.lock:
+            if not self.port.is_open:
+                return
+            hold = self._measured_motor()
+            frames = [f for drive, pos in zip(self.drives, hold) for f in drive.frames(Command(goal, pos, 0.0))]
+            self._send_all(frames + self.protocol.cycle_frames())
+
+    # ---- operator requests ------------------------------------------------------------------------
+
+    def set_setpoint(self, names, positions, velocities=()):
+        """Apply a joint setpoint (names in any order, a subset allowed).
+
+        Raises
+        ------
+        SetpointRejected
+            For an unknown or repeated joint name, mismatched lengths, a non-finite value, or when
+            the bridge is not accepting setpoints (the message says which state and why).
+        """
+        with self.lock:
+            try:
+                index, p, v = self._validate(names, positions, velocities)
+            except SetpointRejected:
+                self.counters['setpoints_rejected'] += 1
+                raise
+            self.goal_p[index] = p
+            self.goal_v[index] = v
+            self._last_setpoint = self.clock()
+            self.counters['setpoints_accepted'] += 1
+            if self.state is State.HOLD:
+                self._set_state(State.ACTIVE, 'setpoints resumed')
+
+    def _validate(self, names, positions, velocities):
+        if self.state not in (State.ACTIVE, State.HOLD):
+            raise SetpointRejected(f'bridge is {self.state.value} ({self.reason}): setpoint ignored')
+        names, positions, velocities = list(names), list(positions), list(velocities)
+        if len(positions) != len(names) or (velocities and len(velocities) != len(names)):
+            raise SetpointRejected(f'{len(names)} names but {len(positions)} positions and '
+                                   f'{len(velocities)} velocities')
+        unknown = [n for n in names if n not in self.config.joints]
+        if unknown or len(set(names)) != len(names):
+            raise SetpointRejected(f'unknown or repeated joint names {names} (known: {list(self.config.joints)})')
+        values = np.array(positions + (velocities or [0.0] * len(names)), dtype=float)
+        if not np.all(np.isfinite(values)):
+            raise SetpointRejected(f'non-finite setpoint {dict(zip(names, positions))}, velocities {velocities}')
+        index = [self.config.joints.index(n) for n in names]
+        return index, values[:len(names)], values[len(names):]
+
+    def estop(self):
+        """Quick stop both drives now; latched until :meth:`recover`. Returns (ok, message)."""
+        with self.lock:
+            if self.state is State.CLOSED:
+                return False, 'bus closed: nothing to stop'
+            self._set_state(State.ESTOP, 'estop requested')
+            self.stop_now('quick_stop')
+            return True, 'quick stop sent to both drives'
+
+    def recover(self):
+        """Clear faults and re-enable holding the measured position. Returns (ok, message)."""
+        with self.lock:
+            if self.state not in (State.FAULT, State.ESTOP, State.TIMED_OUT):
+                return False, f'nothing to recover from: bridge is {self.state.value}'
+            if self._bus_broken:
+                return False, f'bus is down ({self._bus_broken}); reopening every {self.config.reopen_interval} s'
+            self._start_recovery('recover')
+            return True, 'clearing faults, then enabling both drives at their measured positions'
+
+    def zero(self):
+        """Make the current motor positions the joint zeros (drives must be disabled).
+
+        Returns (ok, message); the message gives the new zero offsets [rev] for config/robot.yaml.
+        """
+        with self.lock:
+            if self.state not in STOPPED_STATES:
+                return False, f'zeroing needs disabled drives; bridge is {self.state.value}'
+            if any(d.feedback is None for d in self.drives):
+                return False, 'zeroing needs feedback from both drives'
+            self.transmissions = [t.zeroed_at(d.feedback.position) for t, d in zip(self.transmissions, self.drives)]
+            offsets = [round(t.zero_offset_rev, 6) for t in self.transmissions]
+            self._event(f'zeroed: transmission.zero_offset_rev = {offsets}')
+            return True, f'joint zeros set; transmission.zero_offset_rev: {offsets}'
+
+    # ---- the cyclic part (one thread) -------------------------------------------------------------
+
+    def receive(self, timeout):
+        """Wait up to ``timeout`` for frames, handle every frame that arrived; return how many."""
+        count = 0
+        try:
+            msg = self.port.recv(timeout)
+            while msg is not None:
+                self.on_frame(msg)
+                count += 1
+                msg = self.port.recv(0.0)
+        except (can.CanError, OSError, ValueError) as exc:
+            self.bus_failed(f'receive failed: {exc}')
+        return count
+
+    def on_frame(self, msg):
+        """Handle one received frame."""
+        with self.lock:
+            now = self.clock()
+            self.load.add(now, msg)
+            self.counters['frames_rx'] += 1
+            if msg.is_error_frame:
+                self.bus_failed(describe_error_frame(msg))
+                return
+            self.protocol.on_frame(msg)
+            for drive in self.drives:
+                try:
+                    if drive.handle(msg, now):
+                        break
+                except (ValueError, struct.error):
+                    # A malformed frame is dropped; persistent garbage ends as stale feedback.
+                    self.counters['frames_malformed'] += 1
+                    break
+
+    @property
+    def bus_ok(self):
+        """Whether the bus is open and not failed."""
+        return self.port.is_open and not self._bus_broken
+
+    def bus_failed(self, why):
+        """A bus-level failure: fault (both stop) and schedule a reopen."""
+        with self.lock:
+            self.counters['bus_errors'] += 1
+            self._bus_broken = why
+            self._fault(f'bus: {why}')
+
+    def tick(self):
+        """One control period: safety checks, then the frames of this period."""
+        with self.lock:
+            if self.state is State.CLOSED:
+                return
+            now = self.clock()
+            self._ticks += 1
+            if self._bus_broken:
+                self._try_reopen(now)
+                return
+            self._check_drives(now)
+            self._advance_state(now)
+            goal = GOAL_OF_STATE[self.state]
+            if goal == 'enable' and self.state is not State.ENABLING:
+                p, v = self.limiter.step(self.goal_p, self.goal_v)
+                targets = [t.to_motor(pi) for t, pi in zip(self.transmissions, p)]
+                rates = [t.velocity_to_motor(vi) for t, vi in zip(self.transmissions, v)]
+            else:
+                targets = self._measured_motor()
+                rates = [0.0] * len(self.drives)
+            frames = [f for drive, pos, vel in zip(self.drives, targets, rates)
+                      for f in drive.frames(Command(goal, pos, vel))]
+            frames += self.protocol.cycle_frames()
+            if now >= self._next_heartbeat:
+                frames += self.protocol.heartbeat_frames()
+                self._next_heartbeat = now + self.config.heartbeat_period
+            self._send_all(frames)
+
+    # ---- internals (called with the lock held) ----------------------------------------------------
+
+    def _send_all(self, frames):
+        for msg in frames:
+            try:
+                self.port.send(msg, timeout=0.0)
+            except (can.CanError, OSError) as exc:
+                self.bus_failed(f'send failed: {exc}')
+                return
+            self.load.add(self.clock(), msg)
+            self.counters['frames_tx'] += 1
+
+    def _try_reopen(self, now):
+        if now - self._last_reopen < self.config.reopen_interval:
+            return
+        self._last_reopen = now
+        self.counters['reopen_attempts'] += 1
+        try:
+            self.port.open()
+        except (can.CanError, OSError, ValueError) as exc:
+            self._event(f'reopen failed: {exc}')
+            return
+        self._event(f'bus reopened after: {self._bus_broken}')
+        self._bus_broken = None
+        self.stop_now('quick_stop')
+
+    def _check_drives(self, now):
+        if self.state in (State.FAULT, State.ESTOP):
+            return
+        grace_over = self._configured_at is not None and now - self._configured_at > self.config.answer_timeout
+        for drive in self.drives:
+            if drive.feedback is not None or grace_over:
+                age = math.inf if drive.feedback is None else now - drive.feedback.stamp
+                if age > self.config.feedback_timeout:
+                    self._fault(f'{drive.joint} (node {drive.node_id}): feedback stale for '
+                                f'{age * 1e3:.0f} ms (limit {self.config.feedback_timeout * 1e3:.0f} ms)')
+                    return
+            status = drive.status()
+            if status.fault and self.state is not State.RECOVERING:
+                self._fault(f'{drive.joint} (node {drive.node_id}): {status.text or status.state}')
+                return
+            if self.state in (State.ACTIVE, State.HOLD) and not status.enabled:
+                self._fault(f'{drive.joint} (node {drive.node_id}) left its enabled state: {status.state}')
+                return
+
+    def _advance_state(self, now):
+        statuses = [d.status() for d in self.drives]
+        if self.state is State.RECOVERING:
+            if all(d.confirmed for d in self.drives) and not any(s.fault for s in statuses):
+                self._set_state(State.ENABLING, 'faults cleared, enabling')
+                self._deadline = now + self.config.enable_timeout
+            elif now > self._deadline:
+                stuck = [f'{d.joint}: {s.text or s.state}' for d, s in zip(self.drives, statuses)
+                         if s.fault or not d.confirmed]
+                self._fault(f'fault reset failed: {"; ".join(stuck)}')
+            else:
+                for drive, status in zip(self.drives, statuses):
+                    if drive.confirmed and status.fault:
+                        drive.clear_fault()
+        elif self.state is State.ENABLING:
+            if all(s.enabled for s in statuses):
+                self.limiter.reset([t.to_joint(p) for t, p in zip(self.transmissions, self._measured_motor())])
+                self.goal_p, self.goal_v = self.limiter.p.copy(), np.zeros_like(self.limiter.p)
+                self._last_setpoint = None
+                self._set_state(State.ACTIVE, 'enabled, holding the measured position')
+            elif now > self._deadline:
+                slow = [f'{d.joint}: {s.state}' for d, s in zip(self.drives, statuses) if not s.enabled]
+                self._fault(f'enable timed out after {self.config.enable_timeout} s ({"; ".join(slow)})')
+        elif self.state in (State.ACTIVE, State.HOLD) and self._last_setpoint is not None:
+            age = now - self._last_setpoint
+            if age > self.config.disable_after:
+                self._set_state(State.TIMED_OUT, f'no setpoint for {age:.2f} s: drives disabled, '
+                                                 f'call recover')
+            elif age > self.config.hold_after and self.state is State.ACTIVE:
+                self.goal_p, self.goal_v = self.limiter.stopping_point(), np.zeros_like(self.goal_v)
+                self._set_state(State.HOLD, f'no setpoint for {age * 1e3:.0f} ms: holding')
+
+    def _start_recovery(self, why):
+        for drive in self.drives:
+            drive.clear_fault()
+        self._deadline = self.clock() + self.config.enable_timeout
+        self._set_state(State.RECOVERING, f'{why}: clearing faults')
+
+    def _fault(self, reason):
+        if self.state is State.FAULT:
+            return
+        self.counters['faults'] += 1
+        self._set_state(State.FAULT, reason)
+        self.stop_now('quick_stop')
+
+    def _measured_motor(self):
+        """Each drive's measured position [motor units] (its joint zero before any feedback)."""
+        return [d.feedback.position if d.feedback is not None else t.to_motor(0.0)
+                for d, t in zip(self.drives, self.transmissions)]
+
+    def _set_state(self, state, reason):
+        if state is not self.state or reason != self.reason:
+            self._event(f'{state.value}: {reason}')
+        self.state, self.reason = state, reason
+
+    def _event(self, text):
+        self.events.append((self.clock(), text))
+
+    # ---- views ------------------------------------------------------------------------------------
+
+    def snapshot(self):
+        """A consistent :class:`Snapshot` (joint values in rad, rad/s, N m)."""
+        with self.lock:
+            now = self.clock()
+            fbs = [d.feedback for d in self.drives]
+            pos, vel, eff = [], [], []
+            for t, fb in zip(self.transmissions, fbs):
+                pos.append(math.nan if fb is None else t.to_joint(fb.position))
+                vel.append(math.nan if fb is None else t.velocity_to_joint(fb.velocity))
+                eff.append(math.nan if fb is None else t.effort(fb.current))
+            reports = []
+            for drive, fb in zip(self.drives, fbs):
+                s = drive.status()
+                reports.append(DriveReport(drive.joint, drive.node_id, s.state, s.enabled, s.fault,
+                                           s.error_code, s.text, math.inf if fb is None else now - fb.stamp))
+            frames, percent = self.load.rates(now, self.config.bus.get('bitrate', 0))
+            return Snapshot(now, self.state, self.reason, self.config.joints, tuple(pos), tuple(vel),
+                            tuple(eff), all(fb is not None for fb in fbs), tuple(self.limiter.p),
+                            tuple(reports), dict(self.counters), frames, percent, tuple(self.events))
+
+
+class BridgeRunner(threading.Thread):
+    """The bridge's real-time loop: receive frames until the next tick, tick, repeat.
+
+    Any unexpected exception in one iteration is a bus failure (fault, both stop), not a dead loop.
+    """
+
+    def __init__(self, core):
+        super().__init__(name='can-bridge', daemon=True)
+        self.core = core
+        self._stop_event = threading.Event()
+
+    def stop(self):
+        """Ask the loop to end and wait for it."""
+        self._stop_event.set()
+        if self.is_alive() and threading.current_thread() is not self:
+            self.join(timeout=2.0)
+
+    def run(self):
+        period = self.core.config.control_period
+        next_tick = time.monotonic()
+        while not self._stop_event.is_set():
+            try:
+                now = time.monotonic()
+                if now >= next_tick:
+                    self.core.tick()
+                    next_tick = max(next_tick + period, now)
+                if self.core.bus_ok:
+                    self.core.receive(max(0.0, next_tick - time.monotonic()))
+                else:
+                    self._stop_event.wait(max(0.0, next_tick - time.monotonic()))
+            except Exception as exc:  # noqa: BLE001 - keep the loop (and the safety checks) alive
+                self.core.bus_failed(f'bridge loop error: {exc!r}')

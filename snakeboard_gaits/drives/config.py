@@ -1,0 +1,184 @@
+"""The bridge's and the simulated controllers' configuration, from flat ROS-style parameters.
+
+config/robot.yaml holds them under ``/**: ros__parameters:``; nested keys become dotted names
+(``can.control_rate``), the names a ROS node declares. :data:`DEFAULTS` lists every name with its
+default and type; :func:`load_parameters` reads the YAML file for tools that are not ROS nodes.
+"""
+import math
+from dataclasses import dataclass
+
+import yaml
+
+from snakeboard_gaits.drives.units import Transmission
+
+PROTOCOLS = ('cia402', 'odrive')
+
+DEFAULTS = {
+    'joint_names': ['front_joint', 'rear_joint'],
+    'limits.position': 2.4,
+    'limits.velocity': 4.0,
+    'limits.acceleration': 40.0,
+    'can.protocol': 'cia402',
+    'can.interface': 'virtual',
+    'can.channel': 'snakeboard',
+    'can.bitrate': 1000000,
+    'can.node_ids': [1, 2],
+    'can.control_rate': 200.0,
+    'can.feedback_rate': 100.0,
+    'can.command_hold_periods': 10,
+    'can.command_disable_periods': 100,
+    'can.feedback_timeout_periods': 10,
+    'can.answer_timeout': 1.0,
+    'can.enable_timeout': 1.0,
+    'can.reopen_interval': 1.0,
+    'can.heartbeat_period': 0.02,
+    'can.drive_heartbeat_timeout': 0.1,
+    'can.cia402.master_id': 127,
+    'can.cia402.drive_heartbeat_period': 0.1,
+    'can.cia402.sdo_timeout': 0.3,
+    'can.cia402.rated_current': 2.0,
+    'can.odrive.resend_periods': 20,
+    'can.odrive.heartbeat_period': 0.1,
+    'can.odrive.endpoint_ids': [0, 0, 0, 0, 0],
+    'transmission.belt_ratio': [3.0, 3.0],
+    'transmission.encoder_counts_per_rev': [16384, 16384],
+    'transmission.direction': [1, 1],
+    'transmission.zero_offset_rev': [0.0, 0.0],
+    'transmission.torque_constant': [0.05, 0.05],
+    'motor_sim.position_bandwidth': 30.0,
+    'motor_sim.velocity_bandwidth': 150.0,
+    'motor_sim.velocity_limit': 20.0,
+    'motor_sim.current_limit': 10.0,
+    'motor_sim.inertia': 2.0e-5,
+}
+
+# Order of can.odrive.endpoint_ids (an id of 0 means: not written over CAN, set with odrivetool).
+ODRIVE_ENDPOINT_NAMES = ('watchdog_timeout', 'enable_watchdog', 'heartbeat_msg_rate_ms',
+                         'encoder_msg_rate_ms', 'iq_msg_rate_ms')
+
+
+def flatten(tree, prefix=''):
+    """Nested dict -> {dotted.name: value}, the way ROS turns a parameter file into parameters."""
+    flat = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_parameters(path):
+    """Read the ``/**: ros__parameters`` block of a ROS parameter file as flat parameters."""
+    with open(path, encoding='utf-8') as stream:
+        document = yaml.safe_load(stream) or {}
+    block = document.get('/**', {}).get('ros__parameters')
+    if block is None:
+        raise ValueError(f'{path}: no "/**: ros__parameters:" block')
+    return flatten(block)
+
+
+def _positive(name, value):
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f'parameter {name} must be a positive number, got {value!r}')
+    return value
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Everything the bridge core needs, validated. Build it with :meth:`from_parameters`."""
+
+    joints: tuple
+    protocol: str
+    bus: dict
+    node_ids: tuple
+    control_period: float
+    feedback_period: float
+    hold_after: float
+    disable_after: float
+    feedback_timeout: float
+    answer_timeout: float
+    enable_timeout: float
+    reopen_interval: float
+    heartbeat_period: float
+    position_limit: float
+    velocity_limit: float
+    acceleration_limit: float
+    transmissions: tuple
+    drive_settings: dict
+    raw: dict
+
+    @classmethod
+    def from_parameters(cls, params):
+        """Validate flat parameters (missing names take :data:`DEFAULTS`) into a config.
+
+        Raises
+        ------
+        ValueError
+            Naming the offending parameter.
+        """
+        p = {**DEFAULTS, **params}
+        joints = tuple(p['joint_names'])
+        n = len(joints)
+        if p['can.protocol'] not in PROTOCOLS:
+            raise ValueError(f'parameter can.protocol must be one of {PROTOCOLS}, got {p["can.protocol"]!r}')
+        for name in ('can.node_ids', 'transmission.belt_ratio', 'transmission.encoder_counts_per_rev',
+                     'transmission.direction', 'transmission.zero_offset_rev',
+                     'transmission.torque_constant'):
+            if len(p[name]) != n:
+                raise ValueError(f'parameter {name} needs one value per joint {joints}, got {p[name]!r}')
+        if len(set(p['can.node_ids'])) != n:
+            raise ValueError(f'parameter can.node_ids must be distinct, got {p["can.node_ids"]!r}')
+        for name in ('can.control_rate', 'can.feedback_rate', 'can.answer_timeout', 'can.enable_timeout',
+                     'can.reopen_interval', 'can.heartbeat_period', 'can.drive_heartbeat_timeout',
+                     'limits.position', 'limits.velocity', 'limits.acceleration',
+                     'can.command_hold_periods', 'can.command_disable_periods',
+                     'can.feedback_timeout_periods'):
+            _positive(name, p[name])
+        if p['can.command_disable_periods'] <= p['can.command_hold_periods']:
+            raise ValueError('parameter can.command_disable_periods must exceed can.command_hold_periods')
+        period = 1.0 / p['can.control_rate']
+        odrive = p['can.protocol'] == 'odrive'
+        transmissions = tuple(
+            Transmission(belt_ratio=float(p['transmission.belt_ratio'][i]),
+                         units_per_rev=1.0 if odrive else float(p['transmission.encoder_counts_per_rev'][i]),
+                         direction=int(p['transmission.direction'][i]),
+                         zero_offset_rev=float(p['transmission.zero_offset_rev'][i]),
+                         torque_constant=float(p['transmission.torque_constant'][i]))
+            for i in range(n))
+        bus = {'interface': p['can.interface'], 'channel': p['can.channel']}
+        if p['can.bitrate']:
+            bus['bitrate'] = int(p['can.bitrate'])
+        return cls(joints=joints, protocol=p['can.protocol'], bus=bus,
+                   node_ids=tuple(int(i) for i in p['can.node_ids']), control_period=period,
+                   feedback_period=1.0 / p['can.feedback_rate'],
+                   hold_after=p['can.command_hold_periods'] * period,
+                   disable_after=p['can.command_disable_periods'] * period,
+                   feedback_timeout=p['can.feedback_timeout_periods'] * period,
+                   answer_timeout=float(p['can.answer_timeout']),
+                   enable_timeout=float(p['can.enable_timeout']),
+                   reopen_interval=float(p['can.reopen_interval']),
+                   heartbeat_period=float(p['can.heartbeat_period']),
+                   position_limit=float(p['limits.position']),
+                   velocity_limit=float(p['limits.velocity']),
+                   acceleration_limit=float(p['limits.acceleration']),
+                   transmissions=transmissions, drive_settings=_drive_settings(p, period), raw=p)
+
+
+def _drive_settings(p, period):
+    """The protocol objects' settings dict (see Cia402Drive and ODriveDrive)."""
+    consumer_ms = int(round(p['can.drive_heartbeat_timeout'] * 1000))
+    if p['can.protocol'] == 'cia402':
+        return {'master_id': int(p['can.cia402.master_id']), 'heartbeat_consumer_ms': consumer_ms,
+                'heartbeat_producer_ms': int(round(p['can.cia402.drive_heartbeat_period'] * 1000)),
+                'control_period': period, 'sdo_timeout': float(p['can.cia402.sdo_timeout']),
+                'rated_current': float(p['can.cia402.rated_current'])}
+    values = {'watchdog_timeout': float(p['can.drive_heartbeat_timeout']), 'enable_watchdog': True,
+              'heartbeat_msg_rate_ms': int(round(p['can.odrive.heartbeat_period'] * 1000)),
+              'encoder_msg_rate_ms': max(1, int(round(period * 1000))),
+              'iq_msg_rate_ms': max(1, int(round(period * 1000)))}
+    ids = dict(zip(ODRIVE_ENDPOINT_NAMES, p['can.odrive.endpoint_ids']))
+    return {'answer_timeout': float(p['can.answer_timeout']), 'resend_periods': int(p['can.odrive.resend_periods']),
+            'endpoints': {name: int(i) for name, i in ids.items() if i},
+            'endpoint_values': values}

@@ -1,0 +1,124 @@
+"""The protocol-agnostic drive interface the bridge core depends on (python-can's BusABC shape).
+
+A :class:`Protocol` owns what is bus-wide (SYNC, the bridge heartbeat) and makes one :class:`Drive`
+per joint. A drive turns a :class:`Command` into the frames of one control period and folds the frames
+it receives into :class:`Feedback` and a :class:`DriveStatus`. Positions here are motor units (encoder
+counts for CiA 402, revolutions for ODrive); :mod:`snakeboard_gaits.drives.units` converts.
+"""
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+GOALS = ('enable', 'disable', 'quick_stop', 'fault_reset')
+
+
+class DriveNotAnswering(RuntimeError):
+    """A controller did not answer within its timeout (configuration cannot proceed)."""
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the bridge wants from a drive for one control period.
+
+    ``goal`` is one of :data:`GOALS`; ``position`` [motor units] and ``velocity`` [motor units/s] are
+    the position setpoint and its velocity feed-forward (ignored unless the drive is enabled).
+    """
+
+    goal: str
+    position: float
+    velocity: float
+
+
+@dataclass(frozen=True)
+class Feedback:
+    """Measured motor position, velocity [motor units, /s], current [A] and the receive time [s]."""
+
+    position: float
+    velocity: float
+    current: float
+    stamp: float
+
+
+@dataclass(frozen=True)
+class DriveStatus:
+    """State name, whether it follows setpoints, whether it is faulted, error code and text."""
+
+    state: str
+    enabled: bool
+    fault: bool
+    error_code: int
+    text: str
+
+
+class Drive(ABC):
+    """One motor controller as the bridge sees it."""
+
+    def __init__(self, joint, node_id):
+        self.joint = joint
+        self.node_id = node_id
+        self.feedback = None
+        self.seen = False
+        self.fault_text = None
+        self.error_code = 0
+        self.confirmed = True   # a status report arrived since the last clear_fault()
+
+    @abstractmethod
+    def configure(self):
+        """Check the controller answers and configure it; blocks at most its timeouts.
+
+        Raises
+        ------
+        DriveNotAnswering
+            When the controller is silent or refuses the configuration.
+        """
+
+    @abstractmethod
+    def handle(self, msg, now):
+        """Fold a received frame into feedback and status; return whether it was this drive's."""
+
+    @abstractmethod
+    def frames(self, command):
+        """Return the frames that carry ``command`` for this control period."""
+
+    @abstractmethod
+    def status(self):
+        """Return the current :class:`DriveStatus`."""
+
+    def latch_fault(self, text, code):
+        """Remember a fault the drive reported (EMCY, axis error) until :meth:`clear_fault`."""
+        self.fault_text = text
+        self.error_code = code
+
+    def clear_fault(self):
+        """Forget a latched fault (the bridge then asks the drive to reset its own).
+
+        ``confirmed`` stays False until the drive's next status report: only that one tells
+        whether the reset worked (an older report may still be on its way).
+        """
+        self.fault_text = None
+        self.error_code = 0
+        self.confirmed = False
+
+
+class Protocol(ABC):
+    """The bus-wide part of a protocol: makes drives, adds per-cycle and heartbeat frames."""
+
+    name = 'protocol'
+
+    @abstractmethod
+    def make_drive(self, joint, node_id):
+        """Return the :class:`Drive` of ``joint`` at ``node_id``."""
+
+    def on_frame(self, msg):
+        """See every received frame (e.g. to serve an SDO client); nothing by default."""
+
+    def cycle_frames(self):
+        """Frames sent once per control period after every drive's frames."""
+        return []
+
+    def heartbeat_frames(self):
+        """Frames of the bridge's own heartbeat, sent every heartbeat period."""
+        return []
+
+    def shutdown_frames(self):
+        """Frames sent once after the drives are disabled, before the bus closes."""
+        return []

@@ -1,0 +1,194 @@
+"""Both simulated controllers on one bus, with fault injection on command or on a schedule."""
+import collections
+import heapq
+import threading
+import time
+
+import can
+
+from snakeboard_gaits.drives.config import ODRIVE_ENDPOINT_NAMES
+from snakeboard_gaits.drives.sim.cia402_sim import SimCia402Drive
+from snakeboard_gaits.drives.sim.motor import MotorModel, MotorParams
+from snakeboard_gaits.drives.sim.odrive_sim import SimODriveAxis
+
+# Fault kinds: what each does to one controller (``value`` in brackets).
+FAULTS = {
+    'emcy': 'CiA 402: EMCY [error code, default 0x2310 over-current] and fault; ODrive: axis error',
+    'axis_error': 'ODrive: axis error bits [default DRV_FAULT]; CiA 402: EMCY as above',
+    'silent': 'send nothing at all',
+    'drop_heartbeats': 'stop producing heartbeats (everything else continues)',
+    'sdo_silent': 'CiA 402: stop answering SDO requests',
+    'corrupt': 'send every frame truncated to 3 data bytes',
+    'delay': 'delay every outgoing frame [seconds, default 0.05]',
+    'clear': 'end silent / drop_heartbeats / sdo_silent / corrupt / delay',
+}
+DEFAULT_FAULT_VALUES = {'emcy': 0x2310, 'axis_error': 0x20, 'delay': 0.05}
+STEP = 1e-3
+
+
+class SimControllers:
+    """The two simulated controllers of a :class:`BridgeConfig` on ``bus``.
+
+    Parameters
+    ----------
+    config : BridgeConfig
+        Protocol, node ids, transmissions; ``config.raw`` supplies the ``motor_sim.*`` dynamics.
+    bus : can.BusABC
+        The simulation's own bus connection.
+    clock : callable
+        Monotonic time [s].
+    """
+
+    def __init__(self, config, bus, clock=time.monotonic):
+        self.config = config
+        self.bus = bus
+        self.clock = clock
+        self.lock = threading.RLock()
+        self.flags = [dict() for _ in config.joints]
+        self._delayed = []
+        self._schedule = []
+        self._sequence = 0
+        self._last = clock()
+        self.start = self._last
+        self.counters = collections.Counter()
+        raw = config.raw
+        self.controllers = []
+        for i, (joint, node_id) in enumerate(zip(config.joints, config.node_ids)):
+            params = MotorParams(position_bandwidth=raw['motor_sim.position_bandwidth'],
+                                 velocity_bandwidth=raw['motor_sim.velocity_bandwidth'],
+                                 velocity_limit=raw['motor_sim.velocity_limit'],
+                                 current_limit=raw['motor_sim.current_limit'],
+                                 torque_constant=raw['transmission.torque_constant'][i],
+                                 inertia=raw['motor_sim.inertia'],
+                                 counts_per_rev=raw['transmission.encoder_counts_per_rev'][i])
+            start = config.transmissions[i].zero_offset_rev
+            motor = MotorModel(params, position=start)
+            emit = self._emitter(i)
+            if config.protocol == 'cia402':
+                self.controllers.append(SimCia402Drive(joint, node_id, motor, emit,
+                                                       raw['can.cia402.rated_current']))
+            else:
+                settings = config.drive_settings
+                ids = dict(zip(ODRIVE_ENDPOINT_NAMES, raw['can.odrive.endpoint_ids']))
+                self.controllers.append(SimODriveAxis(joint, node_id, motor, emit, settings['endpoint_values'],
+                                                      {n: i for n, i in ids.items() if i}))
+
+    def _emitter(self, i):
+        def emit(msg):
+            flags = self.flags[i]
+            if flags.get('silent'):
+                return
+            if flags.get('corrupt'):
+                msg = can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data)[:3],
+                                  is_extended_id=msg.is_extended_id)
+            if flags.get('delay'):
+                self._sequence += 1
+                heapq.heappush(self._delayed, (self.clock() + flags['delay'], self._sequence, msg))
+                return
+            self._send(msg)
+        return emit
+
+    def _send(self, msg):
+        try:
+            self.bus.send(msg)
+            self.counters['frames_tx'] += 1
+        except can.CanError:
+            self.counters['send_errors'] += 1
+
+    def index(self, joint):
+        """Index of ``joint``; ValueError naming the known joints otherwise."""
+        if joint not in self.config.joints:
+            raise ValueError(f'unknown joint {joint!r}; known: {list(self.config.joints)}')
+        return self.config.joints.index(joint)
+
+    def inject(self, kind, joint, value=None):
+        """Inject fault ``kind`` (see :data:`FAULTS`) into ``joint``'s controller now."""
+        if kind not in FAULTS:
+            raise ValueError(f'unknown fault {kind!r}; known: {sorted(FAULTS)}')
+        with self.lock:
+            i = self.index(joint)
+            sim = self.controllers[i]
+            value = DEFAULT_FAULT_VALUES.get(kind) if value is None else value
+            if kind in ('emcy', 'axis_error'):
+                if isinstance(sim, SimODriveAxis):
+                    sim.raise_error(int(value) if kind == 'axis_error' else DEFAULT_FAULT_VALUES['axis_error'])
+                else:
+                    sim.raise_fault(int(value) if kind == 'emcy' else DEFAULT_FAULT_VALUES['emcy'], 0x03)
+            elif kind == 'drop_heartbeats':
+                sim.heartbeat_dropped = True
+            elif kind == 'sdo_silent':
+                sim.sdo_silent = True
+            elif kind == 'clear':
+                self.flags[i].clear()
+                sim.heartbeat_dropped = False
+                sim.sdo_silent = False
+            else:
+                self.flags[i][kind] = value if kind == 'delay' else True
+            self.counters[f'fault_{kind}'] += 1
+
+    def schedule(self, at, kind, joint, value=None):
+        """Inject ``kind`` into ``joint`` at ``at`` seconds after the simulation started."""
+        self.index(joint)
+        if kind not in FAULTS:
+            raise ValueError(f'unknown fault {kind!r}; known: {sorted(FAULTS)}')
+        with self.lock:
+            self._sequence += 1
+            heapq.heappush(self._schedule, (self.start + at, self._sequence, kind, joint, value))
+
+    def on_frame(self, msg):
+        """Give a received frame to both controllers."""
+        with self.lock:
+            now = self.clock()
+            for sim in self.controllers:
+                sim.on_frame(msg, now)
+
+    def poll(self, timeout=0.0):
+        """Handle every frame that arrives within ``timeout``; return how many."""
+        count = 0
+        msg = self.bus.recv(timeout)
+        while msg is not None:
+            if not msg.is_error_frame:
+                self.on_frame(msg)
+            count += 1
+            msg = self.bus.recv(0.0)
+        return count
+
+    def step(self):
+        """Advance both controllers to the clock's now; release delayed frames, apply scheduled faults."""
+        with self.lock:
+            now = self.clock()
+            dt, self._last = max(0.0, now - self._last), now
+            while self._schedule and self._schedule[0][0] <= now:
+                _, _, kind, joint, value = heapq.heappop(self._schedule)
+                self.inject(kind, joint, value)
+            for sim in self.controllers:
+                sim.step(now, dt)
+            while self._delayed and self._delayed[0][0] <= now:
+                self._send(heapq.heappop(self._delayed)[2])
+
+    def stopped(self):
+        """Per controller: whether its motor is not driven."""
+        with self.lock:
+            return [sim.stopped for sim in self.controllers]
+
+
+class SimRunner(threading.Thread):
+    """Runs :class:`SimControllers` in real time: frames as they come, dynamics every millisecond."""
+
+    def __init__(self, sims):
+        super().__init__(name='motor-sim', daemon=True)
+        self.sims = sims
+        self._stop_event = threading.Event()
+
+    def stop(self):
+        """End the loop and wait for it."""
+        self._stop_event.set()
+        self.join(timeout=2.0)
+
+    def run(self):
+        next_step = time.monotonic()
+        while not self._stop_event.is_set():
+            self.sims.poll(max(0.0, next_step - time.monotonic()))
+            if time.monotonic() >= next_step:
+                self.sims.step()
+                next_step = max(next_step + STEP, time.monotonic())

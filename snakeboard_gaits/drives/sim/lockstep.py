@@ -1,0 +1,129 @@
+"""Bridge core and simulated controllers in lockstep on one virtual bus, on a simulated clock.
+
+Deterministic (python-can's ``virtual`` bus delivers within the sending call), so tests can count
+control periods exactly and a recorded trace replays frame for frame.
+"""
+import itertools
+import threading
+
+import can
+
+from snakeboard_gaits.drives.bridge_core import BridgeCore, SetpointRejected
+from snakeboard_gaits.drives.config import BridgeConfig
+from snakeboard_gaits.drives.sim.controllers import STEP, SimControllers
+
+_channels = itertools.count()
+
+
+class SimClock:
+    """A clock that only moves when told to."""
+
+    def __init__(self, start=0.0):
+        self.now = start
+
+    def __call__(self):
+        return self.now
+
+
+class Lockstep:
+    """A bridge core, both simulated controllers and an observer bus, stepped together.
+
+    Parameters
+    ----------
+    parameters : dict
+        Flat parameters over :data:`~snakeboard_gaits.drives.config.DEFAULTS` (the bus is forced to
+        a fresh ``virtual`` channel).
+    bus_factory : callable
+        Opens the bridge's bus (``can.Bus`` by default; tests wrap it to inject failures).
+    """
+
+    def __init__(self, parameters=None, bus_factory=can.Bus):
+        channel = f'lockstep-{next(_channels)}-{id(self)}'
+        params = {**(parameters or {}), 'can.interface': 'virtual', 'can.channel': channel}
+        self.config = BridgeConfig.from_parameters(params)
+        self.clock = SimClock()
+        self.sim_bus = can.Bus(interface='virtual', channel=channel)
+        self.observer = can.Bus(interface='virtual', channel=channel, receive_own_messages=False)
+        self.sims = SimControllers(self.config, self.sim_bus, self.clock)
+        self.core = BridgeCore(self.config, self.clock, bus_factory)
+        self.core.open()
+        self.bridge_alive = True
+        self.seen = []
+        self.rejections = []
+
+    def configure(self):
+        """Run the (blocking) drive configuration while a helper thread moves the frames."""
+        done = threading.Event()
+
+        def pump():
+            while not done.is_set():
+                self.sims.poll(0.001)
+                self.sims.step()
+                self.core.receive(0.0)
+
+        helper = threading.Thread(target=pump, daemon=True)
+        helper.start()
+        try:
+            self.core.configure_drives()
+        finally:
+            done.set()
+            helper.join()
+        self._observe()
+
+    def _observe(self):
+        msg = self.observer.recv(0.0)
+        while msg is not None:
+            self.seen.append((self.clock.now, msg))
+            msg = self.observer.recv(0.0)
+
+    def exchange(self):
+        """Move every pending frame both ways until the bus is quiet."""
+        moved = True
+        while moved:
+            moved = self.sims.poll(0.0)
+            if self.bridge_alive:
+                moved += self.core.receive(0.0)
+        self._observe()
+
+    def run(self, periods, setpoint=None):
+        """Run ``periods`` control periods; ``setpoint(t)`` -> (names, positions, velocities) or None.
+
+        Refused setpoints are kept in ``rejections`` (as the node logs them).
+
+        Returns the core's snapshot after each period.
+        """
+        per_tick = max(1, round(self.config.control_period / STEP))
+        dt = self.config.control_period / per_tick
+        snapshots = []
+        for _ in range(periods):
+            if setpoint is not None and self.bridge_alive:
+                command = setpoint(self.clock.now)
+                if command is not None:
+                    try:
+                        self.core.set_setpoint(*command)
+                    except SetpointRejected as refused:
+                        self.rejections.append(str(refused))
+            if self.bridge_alive:
+                self.core.tick()
+            self.exchange()
+            for _ in range(per_tick):
+                self.clock.now += dt
+                self.sims.step()
+                self.exchange()
+            snapshots.append(self.core.snapshot())
+        return snapshots
+
+    def activate(self, max_periods=50):
+        """Activate and run until the bridge is active; returns the periods it took."""
+        self.core.activate()
+        for k in range(1, max_periods + 1):
+            self.run(1)
+            if self.core.state.value == 'active':
+                return k
+        raise AssertionError(f'not active after {max_periods} periods: {self.core.reason}')
+
+    def close(self):
+        """Shut every bus down."""
+        self.core.close()
+        self.sim_bus.shutdown()
+        self.observer.shutdown()
