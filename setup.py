@@ -14,14 +14,19 @@ CONSOLE_SCRIPTS = [
     'recorder = snakeboard_gaits.nodes.recorder:main',
     'record_experiment = snakeboard_gaits.tools.record_experiment:main',
     'analyze_experiment = snakeboard_gaits.tools.analyze_experiment:main',
+    'identify_model = snakeboard_gaits.tools.identify_model:main',
     'gait_generator = snakeboard_gaits.nodes.gait_generator:main',
     'estimator = snakeboard_gaits.nodes.estimator:main',
+    'plant_sim = snakeboard_gaits.nodes.plant_sim:main',
+    'can_bridge_node = snakeboard_gaits.nodes.can_bridge:main',
+    'motor_sim = snakeboard_gaits.tools.motor_sim:main',
 ]
 
 setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'benchmarks']),
+    package_data={'snakeboard_gaits.drives': ['data/*.eds']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

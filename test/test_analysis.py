@@ -10,7 +10,7 @@ from snakeboard_gaits.analysis import model_from_config
 from snakeboard_gaits.analysis.analyze import analyze, cycle_boundaries
 from snakeboard_gaits.analysis.experiment import (PoseSeries, compose_batch, inverse_batch,
                                                   load_experiment)
-from snakeboard_gaits.analysis.prediction import integrate_poses, predict
+from snakeboard_gaits.analysis.prediction import predict
 from snakeboard_gaits.analysis.synthetic import write_experiment_bag
 from snakeboard_gaits.gaits.base import SinusoidGait
 from snakeboard_gaits.mechanics import make_model, simulate
@@ -27,29 +27,23 @@ def sampled(gait, cycles, rate):
     return t, r, rdot
 
 
-def test_batch_prediction_converges_to_the_spectral_simulation_at_second_order():
+def test_batch_prediction_converges_to_the_spectral_simulation_at_fourth_order():
+    # The middle link's mass makes beta nonzero: the rho equation's linear term is exercised too.
     model = model_from_config(ROBOT)
     exact = simulate(model, GAIT, cycles=2)
     errors = []
-    for rate in (50.0, 100.0, 200.0):
+    for rate in (6.25, 12.5, 25.0):
         t, r, rdot = sampled(GAIT, 2, rate)
         errors.append(np.abs(predict(model, t, r, rdot).pose[-1] - exact.final_pose).max())
-    # Trapezoid/midpoint integration: halving the step divides the error by about 4.
-    assert 3.0 < errors[0] / errors[1] < 5.0 and 3.0 < errors[1] / errors[2] < 5.0
-    assert errors[2] < 1e-4 * np.abs(exact.final_pose).max()
-    prediction = predict(model, *sampled(GAIT, 2, 400.0))
+    # Hermite joints + Simpson: halving the step divides the error by about 16.
+    assert 10.0 < errors[0] / errors[1] < 24.0 and 10.0 < errors[1] / errors[2] < 24.0
+    prediction = predict(model, *sampled(GAIT, 2, 100.0))
     reference = exact.at(prediction.t)
-    assert np.allclose(prediction.rho, reference['rho'], atol=1e-4 * np.abs(reference['rho']).max())
-    assert np.allclose(prediction.geometric + prediction.dynamic, reference['zeta'], atol=1e-4)
-
-
-def test_pose_integration_is_exact_for_constant_body_velocity():
-    # Constant xi: a circle of radius v / omega, exactly.
-    t = np.linspace(0.0, 3.0, 7)
-    xi = np.tile([0.5, 0.0, 0.25], (t.size, 1))
-    pose = integrate_poses(t, xi)
-    angle = 0.25 * t
-    assert np.allclose(pose, np.stack([2.0 * np.sin(angle), 2.0 * (1 - np.cos(angle)), angle], -1))
+    # At 100 Hz the fourth-order error is about 1e-6 of rho and 1e-9 m of the phases and poses.
+    assert np.allclose(prediction.rho, reference['rho'], atol=1e-5 * np.abs(reference['rho']).max())
+    assert np.allclose(prediction.geometric, reference['geometric'], atol=1e-8)
+    assert np.allclose(prediction.dynamic, reference['dynamic'], atol=1e-8)
+    assert np.allclose(prediction.pose, reference['pose'], atol=1e-8)
 
 
 def test_group_helpers_invert_and_compose():
@@ -92,9 +86,11 @@ def test_analysis_of_known_motion(tmp_path):
     expected = [compose_batch(inverse_batch(exact.at([b])['pose'][0]), exact.at([b + 4.0])['pose'][0])
                 for b in result.boundaries[:-1]]
     assert np.allclose(result.measured_cycles, expected, atol=1e-6)
-    # 200 Hz joint samples: the second-order integration error is about 1e-5 of the motion.
-    assert np.allclose(result.predicted_cycles, expected, atol=2e-5)
-    assert result.errors['final_position'] < 5e-5 and result.errors['rms_heading'] < 5e-5
+    # 200 Hz joint samples, fourth-order integration: the prediction error is far below 1e-8 m.
+    assert np.allclose(result.predicted_cycles, expected, atol=1e-8)
+    # Pose errors compare at the mocap times, where the 200 Hz prediction is interpolated linearly:
+    # error ~ |second derivative| dt^2 / 8, about 1e-6 here.
+    assert result.errors['final_position'] < 1e-5 and result.errors['rms_heading'] < 1e-5
     aligned_start = result.predicted.at(0.0)
     assert np.allclose(aligned_start, world, atol=1e-9)
     assert np.allclose(result.tracking['rms'], 0.01) and np.allclose(result.tracking['max'], 0.01)

@@ -1,8 +1,10 @@
 """Batch reduced-model prediction from sampled joint motion (vectorised; used offline and by the fit).
 
-Between two samples the joint velocity is taken as linear in time (trapezoid rule for rho and for the
-phases) and the body velocity as its midpoint value, held for the step and integrated exactly on
-SE(2). The streaming estimator is the online counterpart; the tests check that the two agree.
+Between two samples the joint motion is the cubic Hermite interpolant of the recorded angles and
+velocities; the model is evaluated at the samples and at the interval midpoints, and rho, the
+heading, the phases and the global position are integrated with Simpson's rule. In the plane the
+heading does not depend on the position, so each of these is a cumulative sum: fourth order in the
+sample interval, with no loop over samples. The streaming estimator is the online counterpart.
 """
 from dataclasses import dataclass
 
@@ -29,47 +31,27 @@ class Prediction:
     margin: np.ndarray
 
 
-def _cumulative_trapezoid(y, dt):
-    """int_0^t y on the samples: shape of ``y``, zero first row."""
-    steps = 0.5 * (y[1:] + y[:-1]) * dt.reshape((-1,) + (1,) * (y.ndim - 1))
-    return np.concatenate([np.zeros_like(y[:1]), np.cumsum(steps, axis=0)])
+def _steps(h, at_samples, at_mid):
+    """Simpson integrals over each interval, (N-1, ...), of a function known at its ends and middle."""
+    h = h.reshape((-1,) + (1,) * (at_samples.ndim - 1))
+    return h / 6.0 * (at_samples[:-1] + 4.0 * at_mid + at_samples[1:])
 
 
-def se2_exp_batch(twist):
-    """Relative poses exp(twist) of body twists (..., 3) (velocity times duration); vectorised."""
-    v1, v2, w = twist[..., 0], twist[..., 1], twist[..., 2]
-    small = np.abs(w) < 1e-4
-    w_safe = np.where(small, 1.0, w)
-    # Series of sin(w)/w and (1 - cos w)/w below |w| < 1e-4 (error < 1e-18).
-    a = np.where(small, 1.0 - w * w / 6.0, np.sin(w_safe) / w_safe)
-    b = np.where(small, w / 2.0 - w ** 3 / 24.0, (1.0 - np.cos(w_safe)) / w_safe)
-    return np.stack([a * v1 - b * v2, b * v1 + a * v2, w], axis=-1)
+def _to_mid(h, at_samples, at_mid):
+    """Integrals from each interval's start to its middle (quadratic through the three values)."""
+    h = h.reshape((-1,) + (1,) * (at_samples.ndim - 1))
+    return h / 24.0 * (5.0 * at_samples[:-1] + 8.0 * at_mid - at_samples[1:])
 
 
-def integrate_poses(t, xi, pose0=(0.0, 0.0, 0.0)):
-    """Global poses of g_dot = g xi from ``pose0``, with xi linear between the samples ``t``.
+def _cumulative(start, steps):
+    """start + running sum of ``steps``: the values at the samples, first row ``start``."""
+    return start + np.concatenate([np.zeros_like(steps[:1]), np.cumsum(steps, axis=0)])
 
-    Parameters
-    ----------
-    t : (N,) sample times [s], increasing.
-    xi : (N, 3) body velocities.
-    pose0 : (3,) initial (x, y, theta).
 
-    Returns
-    -------
-    (N, 3) poses (x, y, theta), theta unwrapped.
-    """
-    t = np.asarray(t, dtype=float)
-    xi = np.asarray(xi, dtype=float)
-    dt = np.diff(t)
-    steps = se2_exp_batch(0.5 * (xi[1:] + xi[:-1]) * dt[:, None])
-    theta = pose0[2] + np.concatenate([[0.0], np.cumsum(steps[:, 2])])
-    c, s = np.cos(theta[:-1]), np.sin(theta[:-1])
-    dx = c * steps[:, 0] - s * steps[:, 1]
-    dy = s * steps[:, 0] + c * steps[:, 1]
-    x = pose0[0] + np.concatenate([[0.0], np.cumsum(dx)])
-    y = pose0[1] + np.concatenate([[0.0], np.cumsum(dy)])
-    return np.stack([x, y, theta], axis=-1)
+def _integral(h, start, at_samples, at_mid):
+    """Running integral at the samples and at the midpoints, from ``start``."""
+    at_t = _cumulative(start, _steps(h, at_samples, at_mid))
+    return at_t, at_t[:-1] + _to_mid(h, at_samples, at_mid)
 
 
 def predict(model, t, r, rdot, pose0=(0.0, 0.0, 0.0), rho0=0.0):
@@ -92,12 +74,33 @@ def predict(model, t, r, rdot, pose0=(0.0, 0.0, 0.0), rho0=0.0):
         raise ValueError(f'need t (N,), r and rdot (N, 2); got {t.shape}, {r.shape}, {rdot.shape}')
     if t.size < 2 or np.any(np.diff(t) <= 0):
         raise ValueError('need at least two samples at strictly increasing times')
-    pt = model.evaluate(r)
-    dt = np.diff(t)
-    rho = rho0 + _cumulative_trapezoid(np.einsum('ni,nij,nj->n', rdot, pt.Sigma, rdot), dt)
-    xi_geometric = -np.einsum('nij,nj->ni', pt.A, rdot)
-    xi_dynamic = pt.G * rho[:, None]
-    xi = xi_geometric + xi_dynamic
-    return Prediction(t=t, rho=rho, xi=xi, geometric=_cumulative_trapezoid(xi_geometric, dt),
-                      dynamic=_cumulative_trapezoid(xi_dynamic, dt),
-                      pose=integrate_poses(t, xi, pose0), margin=pt.margin)
+    h = np.diff(t)
+    hc = h[:, None]
+    # Cubic Hermite interpolant of (r, rdot) at the interval midpoints.
+    r_mid = 0.5 * (r[:-1] + r[1:]) + hc * (rdot[:-1] - rdot[1:]) / 8.0
+    rdot_mid = 1.5 * (r[1:] - r[:-1]) / hc - 0.25 * (rdot[:-1] + rdot[1:])
+    n = t.size
+    pt = model.evaluate(np.concatenate([r, r_mid]))
+    rd_all = np.concatenate([rdot, rdot_mid])
+    split = (lambda a: (a[:n], a[n:]))
+    # rho_dot = f + b rho (b = beta . rdot, zero for the paper's massless middle link), solved as
+    # rho = e^B (rho0 + int e^-B f) with B = int b.
+    f, f_mid = split(np.einsum('ni,nij,nj->n', rd_all, pt.Sigma, rd_all))
+    b, b_mid = split(np.einsum('ni,ni->n', pt.beta, rd_all))
+    growth, growth_mid = _integral(h, 0.0, b, b_mid)
+    forced, forced_mid = _integral(h, rho0, np.exp(-growth) * f, np.exp(-growth_mid) * f_mid)
+    rho, rho_mid = np.exp(growth) * forced, np.exp(growth_mid) * forced_mid
+    geo, geo_mid = split(-np.einsum('nij,nj->ni', pt.A, rd_all))
+    dyn, dyn_mid = split(pt.G * np.concatenate([rho, rho_mid])[:, None])
+    xi, xi_mid = geo + dyn, geo_mid + dyn_mid
+    theta, theta_mid = _integral(h, pose0[2], xi[:, 2], xi_mid[:, 2])
+
+    def planar(heading, body):
+        c, s = np.cos(heading), np.sin(heading)
+        return np.stack([c * body[:, 0] - s * body[:, 1], s * body[:, 0] + c * body[:, 1]], axis=-1)
+
+    position = _cumulative(np.asarray(pose0[:2], dtype=float),
+                           _steps(h, planar(theta, xi), planar(theta_mid, xi_mid)))
+    return Prediction(t=t, rho=rho, xi=xi, geometric=_cumulative(0.0, _steps(h, geo, geo_mid)),
+                      dynamic=_cumulative(0.0, _steps(h, dyn, dyn_mid)),
+                      pose=np.column_stack([position, theta]), margin=pt.margin[:n])

@@ -1,0 +1,191 @@
+"""Identification of the VIS inertial parameters and joint zero offsets from measured poses.
+
+The reduced prediction from the recorded joints is fitted to the measured poses by scipy's
+``least_squares``. Fitted: the outer links' inertia j, the middle link's mass m0 and inertia j0, and
+the two joint zero offsets (true angle = recorded angle + offset); per experiment, the initial pose
+(nuisance parameters, so that one noisy first sample does not bias the fit).
+
+The outer-link mass m is held at its configured (weighed) value: without external forces the motion
+is invariant under scaling every mass and inertia together, so poses determine only j/m, m0/m and
+j0/m. Geometry (R, H) is taken as measured.
+"""
+import re
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from snakeboard_gaits.mechanics import SingularConfigurationError, make_model
+
+from .experiment import compose_batch, joint_velocities
+from .prediction import predict
+
+FITTED = ('j', 'm0', 'j0', 'offset1', 'offset2')
+OFFSET_BOUND = 0.5               # rad: a joint zero further off is a mounting error, not a fit result
+
+
+@dataclass
+class Identification:
+    """Result of :func:`identify`.
+
+    Attributes
+    ----------
+    values, sigma : dict
+        Fitted value and one-standard-deviation uncertainty of each name in :data:`FITTED`
+        (``sigma`` from the Gauss-Newton covariance s^2 (J^T J)^-1 of the pose residuals).
+    params : dict
+        The complete model parameters with the fitted ones replaced.
+    initial_poses : (E, 3) fitted start poses of the experiments.
+    rms_position, rms_heading : float
+        Residual RMS at the solution [m], [rad].
+    cost_start, cost_final : float
+        Half the sum of squared (scaled) residuals before and after the fit.
+    """
+
+    values: dict
+    sigma: dict
+    params: dict
+    initial_poses: np.ndarray
+    rms_position: float
+    rms_heading: float
+    cost_start: float
+    cost_final: float
+    message: str
+
+
+def _usable(experiment):
+    if experiment.measured is None or len(experiment.measured.t) < 3:
+        raise ValueError('an experiment without measured poses cannot be used for identification')
+    keep = (experiment.measured.t >= experiment.joints.t[0]) & \
+           (experiment.measured.t <= experiment.joints.t[-1])
+    return experiment.measured.t[keep], experiment.measured.pose[keep]
+
+
+def identify(experiments, params, heading_length=None, max_nfev=2000):
+    """Fit j, m0, j0 and the joint zero offsets to the measured poses of one or more experiments.
+
+    Parameters
+    ----------
+    experiments : list of Experiment
+        Each starting from rest, with ``joints`` and ``measured``.
+    params : dict
+        VIS model parameters (m, j, R, H, m0, j0); the fit starts from them.
+    heading_length : float, optional
+        Length [m] that converts heading residuals into position-like ones; default R + H.
+    max_nfev : int
+        Most residual evaluations of ``least_squares``.
+
+    Returns
+    -------
+    Identification
+    """
+    params = {k: float(v) for k, v in params.items()}
+    if not experiments:
+        raise ValueError('no experiments to identify from')
+    length = heading_length or params['R'] + params['H']
+    data = []
+    for experiment in experiments:
+        t_meas, pose_meas = _usable(experiment)
+        data.append((experiment.joints.t, experiment.joints.r, joint_velocities(experiment.joints),
+                     t_meas, pose_meas))
+    n_fit = len(FITTED)
+
+    def trajectories(x):
+        model = make_model('vis', **{**params, 'j': x[0], 'm0': x[1], 'j0': x[2]})
+        return [predict(model, t, r + x[3:5], rdot) for t, r, rdot, _, _ in data]
+
+    cache = {}
+
+    def residuals(x):
+        key = tuple(x[:n_fit])
+        if key not in cache:
+            cache.clear()                       # finite differences revisit only the newest point
+            try:
+                cache[key] = trajectories(x)
+            except SingularConfigurationError:
+                cache[key] = None
+        predictions = cache[key]
+        out = []
+        for e, (_, _, _, t_meas, pose_meas) in enumerate(data):
+            if predictions is None:             # shifted joints cross the singular set: huge cost
+                out.append(np.full(3 * len(t_meas), 1e3))
+                continue
+            prediction = predictions[e]
+            predicted = np.stack([np.interp(t_meas, prediction.t, prediction.pose[:, k])
+                                  for k in range(3)], axis=-1)
+            start = x[n_fit + 3 * e:n_fit + 3 * e + 3]
+            delta = compose_batch(start, predicted) - pose_meas
+            out.append(np.column_stack([delta[:, 0], delta[:, 1], length * delta[:, 2]]).ravel())
+        return np.concatenate(out)
+
+    x0 = np.concatenate([[params['j'], params['m0'], params['j0'], 0.0, 0.0],
+                         *[pose_meas[0] for *_, pose_meas in data]])
+    lower = np.concatenate([[0.0, 0.0, 0.0, -OFFSET_BOUND, -OFFSET_BOUND], np.full(3 * len(data), -np.inf)])
+    upper = np.concatenate([[np.inf, np.inf, np.inf, OFFSET_BOUND, OFFSET_BOUND],
+                            np.full(3 * len(data), np.inf)])
+    # A strictly feasible start: the paper's massless middle link sits on the bound m0 = j0 = 0.
+    x0[:3] = np.maximum(x0[:3], 1e-3 * np.array([params['m'] * length ** 2, params['m'],
+                                                 params['m'] * length ** 2]))
+    cost_start = 0.5 * float(np.sum(residuals(x0) ** 2))
+    solution = least_squares(residuals, x0, bounds=(lower, upper), x_scale='jac', method='trf',
+                             max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    final = residuals(solution.x).reshape(-1, 3)
+    dof = max(final.size - solution.x.size, 1)
+    variance = float(np.sum(final ** 2)) / dof
+    jac = solution.jac
+    covariance = np.linalg.pinv(jac.T @ jac) * variance
+    sigma = np.sqrt(np.clip(np.diag(covariance)[:n_fit], 0.0, None))
+    values = dict(zip(FITTED, (float(v) for v in solution.x[:n_fit])))
+    return Identification(
+        values=values, sigma=dict(zip(FITTED, (float(s) for s in sigma))),
+        params={**params, 'j': values['j'], 'm0': values['m0'], 'j0': values['j0']},
+        initial_poses=solution.x[n_fit:].reshape(-1, 3),
+        rms_position=float(np.sqrt(np.mean(final[:, 0] ** 2 + final[:, 1] ** 2))),
+        rms_heading=float(np.sqrt(np.mean((final[:, 2] / length) ** 2))),
+        cost_start=cost_start, cost_final=float(solution.cost), message=solution.message)
+
+
+def zero_offsets_rev(current_rev, offsets_rad, belt_ratio, direction):
+    """Motor zero positions [rev] after correcting the joints by ``offsets_rad``.
+
+    With motor_rev = direction * belt_ratio * joint / (2 pi) + zero_offset_rev and the true joint
+    angle = recorded + offset, the new zero is the old one minus direction * belt_ratio * offset / 2pi.
+    """
+    return [float(z - d * b * o / (2.0 * np.pi))
+            for z, o, b, d in zip(current_rev, offsets_rad, belt_ratio, direction)]
+
+
+def _set_scalar(text, key, value):
+    pattern = re.compile(rf'^(\s*{re.escape(key)}:\s*)([^#\n]*?)(\s*#.*)?$', re.MULTILINE)
+    new, count = pattern.subn(lambda m: f'{m[1]}{value}{m[3] or ""}', text, count=1)
+    return new, count
+
+
+def updated_robot_yaml(text, identification, transmission=None):
+    """robot.yaml text with the identified values, comments and layout kept.
+
+    Parameters
+    ----------
+    text : str
+        The current robot.yaml.
+    identification : Identification
+    transmission : dict, optional
+        ``belt_ratio``, ``direction`` and ``zero_offset_rev`` lists of the drives; when given,
+        ``transmission.zero_offset_rev`` is corrected by the identified joint offsets.
+
+    Returns
+    -------
+    str
+    """
+    for key in ('j', 'm0', 'j0'):
+        text, count = _set_scalar(text, key, f'{identification.values[key]:.6g}')
+        if not count:
+            raise ValueError(f'robot.yaml has no "{key}:" entry to update')
+    if transmission is not None:
+        zeros = zero_offsets_rev(transmission['zero_offset_rev'],
+                                 (identification.values['offset1'], identification.values['offset2']),
+                                 transmission['belt_ratio'], transmission['direction'])
+        text, count = _set_scalar(text, 'zero_offset_rev', '[' + ', '.join(f'{z:.6f}' for z in zeros) + ']')
+        if not count:
+            raise ValueError('robot.yaml has no "zero_offset_rev:" entry to update')
+    return text

@@ -1,0 +1,122 @@
+"""Identification: bags of the full-dynamics twin with planted parameters and joint zero offsets are
+recovered within 1 % without noise and within the fit's own uncertainty with motion-capture noise."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from snakeboard_gaits.analysis.experiment import Experiment, JointSeries, PoseSeries
+from snakeboard_gaits.analysis.identify import identify, zero_offsets_rev
+from snakeboard_gaits.analysis.synthetic import write_experiment_bag
+from snakeboard_gaits.drives.units import Transmission
+from snakeboard_gaits.gaits.base import SinusoidGait
+from snakeboard_gaits.plant.full_dynamics import make_plant
+
+PLANTED = {'m': 1.0, 'j': 0.03, 'R': 0.2, 'H': 0.1, 'm0': 0.6, 'j0': 0.004}
+OFFSETS = np.array([0.03, -0.02])          # rad: true joint angle = recorded + offset
+START = {'m': 1.0, 'j': 0.04, 'R': 0.2, 'H': 0.1, 'm0': 0.0, 'j0': 0.0}    # robot.yaml before the fit
+# A drifting and a turning gait: together they separate the middle link's mass from its inertia.
+GAITS = [SinusoidGait([[np.pi / 4], [np.pi / 4]], [[-np.pi / 8], [np.pi / 8]], period=4.0),
+         SinusoidGait([[np.pi / 6, np.pi / 6], [-np.pi / 6, np.pi / 6]], period=4.0)]
+RATE = 120.0                                # Hz, joint states and motion capture
+ROBOT_YAML = """# robot under test
+/**:
+  ros__parameters:
+    system: vis
+    joint_names: [front_joint, rear_joint]
+    m: 1.0
+    j: 0.04      # outer-link inertia [kg m^2]
+    R: 0.2
+    H: 0.1
+    m0: 0.0
+    j0: 0.0
+    transmission:
+      belt_ratio: [3.0, 2.0]
+      direction: [1, -1]
+      zero_offset_rev: [0.25, -0.5]
+"""
+
+
+@pytest.fixture(scope='module')
+def twin_runs():
+    """Full-dynamics runs of the planted board: (t, recorded joints, joint velocities, poses)."""
+    plant = make_plant('vis', **PLANTED)
+    runs = []
+    for gait in GAITS:
+        sim = plant.simulate(gait, cycles=2, samples_per_cycle=int(RATE * gait.period))
+        runs.append((sim.t, sim.r - OFFSETS, sim.rdot, sim.pose))
+    return runs
+
+
+def experiments(runs, noise=(0.0, 0.0, 0.0), seed=0, world=(0.5, -1.0, 0.3)):
+    rng = np.random.default_rng(seed)
+    out = []
+    for t, r, rdot, pose in runs:
+        c, s = np.cos(world[2]), np.sin(world[2])
+        placed = np.column_stack([world[0] + c * pose[:, 0] - s * pose[:, 1],
+                                  world[1] + s * pose[:, 0] + c * pose[:, 1], world[2] + pose[:, 2]])
+        measured = placed + rng.normal(size=pose.shape) * np.asarray(noise)
+        out.append(Experiment(joints=JointSeries(t, r, rdot), measured=PoseSeries(t, measured)))
+    return out
+
+
+def test_noise_free_bags_recover_the_planted_parameters_within_one_percent(tmp_path, twin_runs):
+    bags = [write_experiment_bag(tmp_path / f'twin{k}', (e.joints.t, e.joints.r, e.joints.rdot),
+                                 measured=(e.measured.t, e.measured.pose))
+            for k, e in enumerate(experiments(twin_runs))]
+    robot = tmp_path / 'robot.yaml'
+    robot.write_text(ROBOT_YAML)
+    output = tmp_path / 'identified.yaml'
+    result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.identify_model',
+                             *map(str, bags), '--robot', str(robot), '-o', str(output)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    text = output.read_text()
+    params = yaml.safe_load(text)['/**']['ros__parameters']
+    for name in ('j', 'm0', 'j0'):
+        assert params[name] == pytest.approx(PLANTED[name], rel=0.01), name
+    assert params['m'] == 1.0 and params['R'] == 0.2           # not fitted
+    expected_zero = [0.25 - 1 * 3.0 * OFFSETS[0] / (2 * np.pi), -0.5 + 1 * 2.0 * OFFSETS[1] / (2 * np.pi)]
+    assert np.allclose(params['transmission']['zero_offset_rev'], expected_zero, atol=1e-4)
+    assert '# outer-link inertia [kg m^2]' in text and text.startswith('# robot under test')
+    assert 'offset1' in result.stdout and 'wrote' in result.stdout
+
+
+def test_mocap_noise_gives_estimates_within_their_uncertainty(twin_runs):
+    # Motion capture noise of 0.5 mm and 3 mrad per sample (a typical marker-based system).
+    fit = identify(experiments(twin_runs, noise=(5e-4, 5e-4, 3e-3), seed=3), START)
+    truth = {**PLANTED, 'offset1': OFFSETS[0], 'offset2': OFFSETS[1]}
+    for name, value in fit.values.items():
+        assert abs(value - truth[name]) < 4.0 * fit.sigma[name], (name, value, fit.sigma[name])
+    # Stated bounds for this data (2 gaits x 2 cycles at 120 Hz): j and m0 within 10 %, offsets
+    # within 3 mrad; j0 is the least observable (sigma about 25 %) and is held to its 4 sigma above.
+    assert fit.values['j'] == pytest.approx(PLANTED['j'], rel=0.10)
+    assert fit.values['m0'] == pytest.approx(PLANTED['m0'], rel=0.10)
+    assert np.allclose([fit.values['offset1'], fit.values['offset2']], OFFSETS, atol=3e-3)
+    # The residual is the noise: position RMS close to sqrt(2) * 0.5 mm.
+    assert fit.rms_position == pytest.approx(np.sqrt(2) * 5e-4, rel=0.15)
+
+
+def test_zero_offset_correction_agrees_with_the_transmission():
+    old = Transmission(belt_ratio=3.0, units_per_rev=16384, direction=-1, zero_offset_rev=0.2)
+    (new_zero,) = zero_offsets_rev([0.2], [0.05], [3.0], [-1])
+    new = Transmission(belt_ratio=3.0, units_per_rev=16384, direction=-1, zero_offset_rev=new_zero)
+    for motor in (-5000.0, 0.0, 12345.0):
+        assert new.to_joint(motor) == pytest.approx(old.to_joint(motor) + 0.05)
+
+
+def test_bad_input_is_refused_and_nothing_overwritten(tmp_path, twin_runs):
+    t, r, rdot, _ = twin_runs[0]
+    bag = write_experiment_bag(tmp_path / 'no_mocap', (t, r, rdot))
+    keep = tmp_path / 'keep.yaml'
+    keep.write_text('precious')
+    robot = tmp_path / 'robot.yaml'
+    robot.write_text(ROBOT_YAML)
+    for extra, message in (([], 'exists'), (['--force'], 'no robot configuration'),
+                           (['--force', '--robot', str(robot)], 'without measured poses')):
+        result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.identify_model', str(bag),
+                                 '-o', str(keep), *extra], capture_output=True, text=True, timeout=120)
+        assert result.returncode == 1 and message in result.stderr
+    assert keep.read_text() == 'precious'
