@@ -98,8 +98,8 @@ class VIS(MixedSystem):
                           beta=flat[:, 13:15].reshape(batch + (2,)), margin=margin.reshape(batch),
                           singular=singular.reshape(batch))
 
-    def evaluate_fast(self, r):
-        return self.closed_form(r, strict=True)
+    def evaluate_fast(self, r, strict=True):
+        return self.closed_form(r, strict=strict)
 
     def closed_form_scalar(self, phi1, phi2):
         """The closed forms at one point with floats only: (A row-major 6-tuple, G 3-tuple, Sigma11,
@@ -185,10 +185,10 @@ class OS(MixedSystem):
         return ModelPoint(A=A, Gamma=G * h[..., None], h=h, G=G, Sigma=Sigma,
                           beta=np.zeros(s.shape + (2,)), margin=margin, singular=singular)
 
-    def evaluate_fast(self, r):
+    def evaluate_fast(self, r, strict=True):
         r = np.asarray(r, dtype=float)
-        self.check_regular(r, strict=True)
-        return self.closed_form(r)
+        self.check_regular(r, strict=strict)
+        return self.closed_form(r).with_singular_nan()
 
     def closed_form_momentum(self, r, xi, rdot):
         """p = M H cot(phi1) xi1 + M H^2 xi3 + Jr phi2_dot (paper scaling), times sin phi1 if smooth."""

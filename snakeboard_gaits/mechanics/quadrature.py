@@ -30,6 +30,11 @@ def nodes(a, b, n):
     return 0.5 * (a + b) + 0.5 * (b - a) * x
 
 
+def cumulative_matrix(n):
+    """The (n, n) matrix mapping samples on the n nodes of [-1, 1] to their cumulative integrals."""
+    return _operators(n)[1]
+
+
 def cumulative(f, a, b):
     """Cumulative integral from a of samples ``f`` (n, ...) on :func:`nodes` (a, b, n)."""
     Q = _operators(f.shape[0])[1]

@@ -61,6 +61,16 @@ class ModelPoint:
     margin: np.ndarray
     singular: np.ndarray
 
+    def with_singular_nan(self):
+        """A copy whose fields are NaN at the singular points (flagged in ``singular``)."""
+        if not np.any(self.singular):
+            return self
+        nan = np.where(self.singular, np.nan, 1.0)
+        return ModelPoint(A=self.A * nan[..., None, None], Gamma=self.Gamma * nan[..., None],
+                          h=self.h * nan, G=self.G * nan[..., None],
+                          Sigma=self.Sigma * nan[..., None, None], beta=self.beta * nan[..., None],
+                          margin=self.margin, singular=self.singular)
+
 
 def _cross(a, b):
     """Cross product along the last axis that keeps complex values analytic (np.cross does too,
@@ -199,18 +209,12 @@ class MixedSystem:
         S, c, h, grad_ln_h, A, Gamma = self._momentum_terms(r)
         Sigma = 0.5 * h[..., None, None] * (S + np.swapaxes(S, -1, -2))
         G = Gamma / h[..., None]
-        beta = c + grad_ln_h
-        if np.any(singular):
-            nan = np.where(singular, np.nan, 1.0)
-            A, Gamma, h, G, Sigma, beta = (A * nan[..., None, None], Gamma * nan[..., None], h * nan,
-                                           G * nan[..., None], Sigma * nan[..., None, None],
-                                           beta * nan[..., None])
-        return ModelPoint(A=A, Gamma=Gamma, h=h, G=G, Sigma=Sigma, beta=beta, margin=margin,
-                          singular=singular)
+        return ModelPoint(A=A, Gamma=Gamma, h=h, G=G, Sigma=Sigma, beta=c + grad_ln_h, margin=margin,
+                          singular=singular).with_singular_nan()
 
-    def evaluate_fast(self, r):
-        """The fastest exact path to :meth:`evaluate` (strict): a closed form where the system has one."""
-        return self.evaluate(r)
+    def evaluate_fast(self, r, strict=True):
+        """The fastest exact path to :meth:`evaluate`: a closed form where the system has one."""
+        return self.evaluate(r, strict=strict)
 
     def momentum(self, r, xi, rdot):
         """Generalized momentum p = Omega . (I xi + B r_dot) in this system's scaling."""
