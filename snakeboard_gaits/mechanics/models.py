@@ -108,6 +108,9 @@ class VIS(MixedSystem):
                                    *self._params_tuple, math.sqrt)
         return v[:6], v[6:9], v[9], v[10], v[11], v[12], v[13:15]
 
+    def height_fast(self, r):
+        return self.closed_form_height(r)
+
     def closed_form_height(self, r):
         """Height functions F (..., 3) from the generated closed forms."""
         r = np.asarray(r, dtype=float)
@@ -181,14 +184,17 @@ class OS(MixedSystem):
         G = np.stack([c / (M * H), zero, s / MH2], axis=-1)
         h = s if self.scaling == 'paper' else 1.0 + zero
         Sigma = 0.5 * Jr * c[..., None, None] * _stack([[zero, 1.0 + zero], [1.0 + zero, zero]])
-        margin, singular = self.check_regular(r, strict=False)
+        # |a x b| / (|a| |b|) for the rows a = (-s, c, H c), b = (s, c, -H c).
+        margin = 2.0 * np.abs(c) * np.sqrt(H * H * c * c + s * s) / (1.0 + H * H * c * c)
         return ModelPoint(A=A, Gamma=G * h[..., None], h=h, G=G, Sigma=Sigma,
-                          beta=np.zeros(s.shape + (2,)), margin=margin, singular=singular)
+                          beta=np.zeros(s.shape + (2,)), margin=margin,
+                          singular=~(margin >= SINGULAR_MARGIN))
 
     def evaluate_fast(self, r, strict=True):
-        r = np.asarray(r, dtype=float)
-        self.check_regular(r, strict=strict)
-        return self.closed_form(r).with_singular_nan()
+        pt = self.closed_form(r)
+        if strict and np.any(pt.singular):
+            self.check_regular(np.asarray(r, dtype=float), strict=True)
+        return pt.with_singular_nan()
 
     def closed_form_momentum(self, r, xi, rdot):
         """p = M H cot(phi1) xi1 + M H^2 xi3 + Jr phi2_dot (paper scaling), times sin phi1 if smooth."""
@@ -197,6 +203,9 @@ class OS(MixedSystem):
         lead = p['M'] * p['H'] * xi[..., 0]
         rest = p['M'] * p['H'] ** 2 * xi[..., 2] + p['Jr'] * rdot[..., 1]
         return lead * c / s + rest if self.scaling == 'paper' else lead * c + rest * s
+
+    def height_fast(self, r):
+        return self.closed_form_height(r)
 
     def closed_form_height(self, r):
         """F = [(Jr/(M H)) cos 2phi1, 0, (Jr/(M H^2)) sin 2phi1]."""

@@ -229,6 +229,10 @@ class MixedSystem:
         dA = self._complex_derivative(lambda rc: self._connection(rc)[0], r)    # (..., 3, 2, 2)
         return dA[..., :, 1, 0] - dA[..., :, 0, 1]
 
+    def height_fast(self, r):
+        """:meth:`height_functions` by the fastest exact path (a closed form where there is one)."""
+        return self.height_functions(r)
+
     def discriminant(self, Sigma):
         """Sigma_12^2 - Sigma_11 Sigma_22: > 0 where two directions keep rho constant, < 0 none."""
         return Sigma[..., 0, 1] ** 2 - Sigma[..., 0, 0] * Sigma[..., 1, 1]

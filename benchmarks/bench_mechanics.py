@@ -1,0 +1,89 @@
+"""Benchmark of the mechanics core and the estimator core. Prints numbers; asserts nothing.
+
+    .venv/bin/python benchmarks/bench_mechanics.py
+
+Times are medians over repeats after a warm-up (numba compiles on first use).
+"""
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from snakeboard_gaits.estimation import ReducedEstimator
+from snakeboard_gaits.gaits.base import SinusoidGait
+from snakeboard_gaits.mechanics import make_model, se2, simulate
+from snakeboard_gaits.mechanics.maps import model_maps
+
+PI = np.pi
+KD_VS_1 = SinusoidGait([[PI / 4], [PI / 4]], [[-PI / 8], [PI / 8]])     # NOTES.md, period 2 pi
+
+
+def median_time(fn, repeats=7, number=1):
+    fn()
+    samples = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(number):
+            fn()
+        samples.append((time.perf_counter() - start) / number)
+    return float(np.median(samples))
+
+
+def reference_pose(model, gait):
+    def rhs(t, y):
+        r, rdot, _ = gait.evaluate(np.array([t]))
+        pt = model.evaluate(r)
+        xi = -pt.A[0] @ rdot[0] + pt.G[0] * y[0]
+        rho_dot = rdot[0] @ pt.Sigma[0] @ rdot[0] + (pt.beta[0] @ rdot[0]) * y[0]
+        return np.concatenate([[rho_dot], se2.body_to_global(y[3], xi)])
+    return solve_ivp(rhs, (0, gait.period), np.zeros(4), method='DOP853', rtol=1e-13,
+                     atol=1e-14).y[1:, -1]
+
+
+def main():
+    vis = make_model('vis', m=1, j=1, R=1, H=1)
+    os_model = make_model('os', M=1, H=1, Jr=0.1, Jw=0.01)
+    r1 = np.array([0.3, -0.2])
+    print('model evaluation at one point (A, Gamma, Sigma, ...):')
+    print(f'  VIS closed form, scalar floats      {median_time(lambda: vis.closed_form_scalar(0.3, -0.2), number=2000) * 1e6:8.2f} us')
+    print(f'  VIS closed form, compiled, 1 point  {median_time(lambda: vis.evaluate_fast(r1), number=500) * 1e6:8.2f} us')
+    print(f'  VIS general reduction (numpy)       {median_time(lambda: vis.evaluate(r1), number=100) * 1e6:8.2f} us')
+    print(f'  OS closed form                      {median_time(lambda: os_model.evaluate_fast(r1), number=500) * 1e6:8.2f} us')
+    print(f'  OS general reduction                {median_time(lambda: os_model.evaluate(r1), number=100) * 1e6:8.2f} us')
+
+    print('one period of KD_VS_1 (m = R = H = j = 1), final pose:')
+    ref = reference_pose(vis, KD_VS_1)
+    for tol in (1e-9, 1e-10, 1e-12):
+        res = simulate(vis, KD_VS_1, tol=tol)
+        wall = median_time(lambda: simulate(vis, KD_VS_1, tol=tol), number=20)
+        print(f'  tol {tol:.0e}: {wall * 1e3:7.3f} ms, {res.t.size:4d} nodes, error vs DOP853 '
+              f'rtol 1e-13: {np.max(np.abs(res.final_pose - ref)):.1e}')
+    reference_wall = median_time(lambda: reference_pose(vis, KD_VS_1), repeats=3)
+    print(f'  adaptive DOP853 on the same reduced model, general path: {reference_wall * 1e3:.1f} ms')
+
+    for name, model in (('VIS', vis), ('OS', os_model)):
+        wall = median_time(lambda: model_maps(model, n=201), repeats=5)
+        print(f'201 x 201 {name} height + gamma + discriminant map: {wall * 1e3:.1f} ms')
+
+    print('estimator cost per joint-state sample (push + batched flush at 50 Hz):')
+    for rate in (200, 1000):
+        t = np.arange(0.0, 4 * PI, 1.0 / rate)
+        r, rdot, _ = KD_VS_1.evaluate(t)
+        samples = [(float(a), tuple(b), tuple(c)) for a, b, c in zip(t, r.tolist(), rdot.tolist())]
+        batch = rate // 50
+
+        def run():
+            est = ReducedEstimator(vis, max_gap=0.5)
+            for k, (tk, rk, vk) in enumerate(samples):
+                est.push(tk, rk, vk)
+                if k % batch == 0:
+                    est.flush()
+            est.flush()
+        wall = median_time(run, repeats=3)
+        per_sample = wall / len(samples)
+        print(f'  {rate:5d} Hz: {per_sample * 1e6:6.1f} us/sample = {per_sample * rate * 100:5.2f} % '
+              f'of a core')
+
+
+if __name__ == '__main__':
+    main()

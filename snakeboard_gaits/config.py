@@ -1,0 +1,68 @@
+"""Where the package's configuration lives and how a robot.yaml becomes a model. No ROS import.
+
+robot.yaml is a ROS 2 parameter file (``/**: ros__parameters:``) so that nodes and tools read the same
+values; :func:`load_parameters` flattens it the way ROS does (nested keys become ``a.b``).
+"""
+import sys
+from pathlib import Path
+
+import yaml
+
+from .mechanics import PARAMETERS, make_model
+
+PACKAGE = 'snakeboard_gaits'
+
+
+def share_dir():
+    """The package's share directory: the ament index on a ROS install, else the venv's
+    ``share/snakeboard_gaits`` (pip data files), else the source tree."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        try:
+            return Path(get_package_share_directory(PACKAGE))
+        except PackageNotFoundError:
+            pass
+    except ImportError:
+        pass
+    for candidate in (Path(sys.prefix) / 'share' / PACKAGE, Path(__file__).resolve().parents[1]):
+        if (candidate / 'config' / 'robot.yaml').is_file():
+            return candidate
+    raise FileNotFoundError(f'no config/robot.yaml found for {PACKAGE}')
+
+
+def config_path(name='robot.yaml'):
+    """Path of a file in the package's config directory."""
+    return share_dir() / 'config' / name
+
+
+def flatten(tree, prefix=''):
+    """Nested dict -> {dotted.name: value}, the way ROS turns a parameter file into parameters."""
+    flat = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_parameters(path=None):
+    """The ``/**: ros__parameters`` block of a parameter file (default robot.yaml), flattened."""
+    path = config_path() if path is None else Path(path)
+    with open(path, encoding='utf-8') as stream:
+        document = yaml.safe_load(stream) or {}
+    block = document.get('/**', {}).get('ros__parameters') if isinstance(document, dict) else None
+    if not isinstance(block, dict):
+        raise ValueError(f'{path}: no "/**: ros__parameters:" block')
+    return flatten(block)
+
+
+def model_from_parameters(params, system=None, **overrides):
+    """The mechanics model a robot.yaml describes (``system`` and that system's parameters), with
+    ``system`` and any parameter overridden."""
+    system = params.get('system', 'vis') if system is None else system
+    if system not in PARAMETERS:
+        raise ValueError(f'unknown system {system!r}; known: {sorted(PARAMETERS)}')
+    values = {name: params[name] for name in PARAMETERS[system] if name in params}
+    return make_model(system, **{**values, **overrides})

@@ -1,0 +1,74 @@
+"""Command-line pieces the analysis tools share: choosing a model and a gait."""
+import argparse
+
+from ..config import load_parameters, model_from_parameters
+from ..gaits import ExpressionGait, get_gait
+from ..mechanics import PARAMETERS
+
+
+def add_model_arguments(parser):
+    """--system, repeatable --param NAME=VALUE and --config."""
+    parser.add_argument('--system', choices=sorted(PARAMETERS),
+                        help='model: vis (variable inertia) or os (original snakeboard); '
+                             'default: robot.yaml `system`')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                        help='a physical parameter (vis: ' + ', '.join(PARAMETERS['vis']) + '; os: '
+                             + ', '.join(PARAMETERS['os']) + '); unnamed ones come from --config')
+    parser.add_argument('--config', help='robot.yaml to take the parameters from (default: the '
+                                         "package's config/robot.yaml)")
+
+
+def add_gait_arguments(parser, required=True):
+    """--gait NAME, or --phi1 EXPR --phi2 EXPR with --period."""
+    group = parser.add_argument_group('gait (a named gait, or two expressions in t)')
+    group.add_argument('--gait', help='a named gait (list them with list_gaits)')
+    group.add_argument('--phi1', metavar='EXPR', help='phi1(t) in rad, e.g. "pi/4*sin(t)"')
+    group.add_argument('--phi2', metavar='EXPR', help='phi2(t) in rad')
+    group.add_argument('--period', type=float,
+                       help='period of --phi1/--phi2 in s (default 2*pi); with --gait, rescales time')
+    parser.set_defaults(_gait_required=required)
+
+
+def _parameter(text):
+    name, sep, value = text.partition('=')
+    if not sep:
+        raise ValueError(f'--param {text!r}: expected NAME=VALUE')
+    try:
+        return name.strip(), float(value)
+    except ValueError:
+        raise ValueError(f'--param {text!r}: {value!r} is not a number') from None
+
+
+def model_from_arguments(args):
+    """The model named by --system/--param/--config."""
+    params = load_parameters(args.config)
+    return model_from_parameters(params, system=args.system, **dict(map(_parameter, args.param)))
+
+
+def gait_from_arguments(args):
+    """The gait named by --gait or built from --phi1/--phi2; None if none was given and none is
+    required."""
+    if args.gait and (args.phi1 or args.phi2):
+        raise ValueError('give either --gait or --phi1/--phi2, not both')
+    if args.gait:
+        gait = get_gait(args.gait)
+        return gait if args.period is None else gait.with_period(args.period)
+    if args.phi1 or args.phi2:
+        if not (args.phi1 and args.phi2):
+            raise ValueError('--phi1 and --phi2 go together')
+        return ExpressionGait(args.phi1, args.phi2, period=args.period or 2 * 3.141592653589793)
+    if args._gait_required:
+        raise ValueError('a gait is needed: --gait NAME or --phi1 EXPR --phi2 EXPR')
+    return None
+
+
+def run(main):
+    """Run ``main()``; a ValueError is a usage error: its message and exit status 2, no traceback."""
+    try:
+        return main()
+    except ValueError as err:
+        raise SystemExit(f'error: {err}') from None
+
+
+class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """--help with defaults and the module docstring's line breaks kept."""
