@@ -66,7 +66,7 @@ def test_os_closed_form_path_equals_general_path(scaling):
     model = OS(scaling=scaling, **OS_PARAMS)
     r = regular_points(model, 200, -1.5, 1.5)
     general, closed = model.evaluate(r), model.closed_form(r)
-    for name in ('A', 'Gamma', 'h', 'G', 'Sigma'):
+    for name in ('A', 'Gamma', 'h', 'G', 'Sigma', 'beta', 'margin'):
         np.testing.assert_allclose(getattr(closed, name), getattr(general, name), atol=1e-12,
                                    err_msg=name)
     np.testing.assert_allclose(model.closed_form_height(r), model.height_functions(r), atol=1e-12)
