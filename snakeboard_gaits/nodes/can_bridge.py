@@ -1,0 +1,204 @@
+"""can_bridge: the lifecycle node between joint setpoints and the two motor controllers on CAN.
+
+A thin shell over :class:`snakeboard_gaits.drives.bridge_core.BridgeCore`, whose real-time loop runs
+in its own thread (:class:`BridgeRunner`); ROS callbacks only hand values over.
+
+- configure: open the bus (``can.interface``, ``can.channel``, ``can.bitrate``) and check that both
+  controllers answer within ``can.answer_timeout`` (CiA 402: SDO configuration); otherwise stay
+  unconfigured and log which one is missing. This transition waits (bounded) for the answers;
+  nothing else does: the control loop has its own thread.
+- activate: clear faults, enable, hold the measured position; deactivate: disable; cleanup: close.
+- ``joint_setpoints`` (sensor_msgs/JointState, matched by name) in; ``joint_states`` (position,
+  velocity, effort from current) at ``can.feedback_rate`` and ``/diagnostics`` out;
+  ``~/estop``, ``~/recover``, ``~/zero`` (std_srvs/Trigger).
+- SIGINT / SIGTERM: both drives are disabled before the process exits.
+"""
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from snakeboard_gaits.drives.bridge_core import BridgeCore, BridgeRunner, SetpointRejected, State
+from snakeboard_gaits.drives.config import DEFAULTS, BridgeConfig
+from snakeboard_gaits.drives.interface import DriveNotAnswering
+from snakeboard_gaits.nodes.common import (DIAGNOSTICS_QOS, JOINT_STATE_QOS, SETPOINT_QOS, Param,
+                                           diagnostic_status, run)
+
+DIAGNOSTICS_PERIOD = 0.5
+LEVEL_OF_STATE = {State.CLOSED: DiagnosticStatus.WARN, State.INACTIVE: DiagnosticStatus.OK,
+                  State.RECOVERING: DiagnosticStatus.OK, State.ENABLING: DiagnosticStatus.OK,
+                  State.ACTIVE: DiagnosticStatus.OK, State.HOLD: DiagnosticStatus.WARN,
+                  State.TIMED_OUT: DiagnosticStatus.WARN, State.ESTOP: DiagnosticStatus.WARN,
+                  State.FAULT: DiagnosticStatus.ERROR}
+
+
+class CanBridgeNode(LifecycleNode):
+    """Lifecycle node bridging joint setpoints to the CiA 402 or ODrive controllers on CAN."""
+
+    PARAMETERS = [Param('autostart', False, 'configure and activate at start-up (simulated robot)')] + [
+        Param(name, default, 'see config/robot.yaml') for name, default in DEFAULTS.items()]
+
+    def __init__(self, **kwargs):
+        super().__init__('can_bridge', **kwargs)
+        for param in self.PARAMETERS:
+            self.declare_parameter(param.name, param.default,
+                                   ParameterDescriptor(description=param.description, dynamic_typing=True))
+        self.core = None
+        self.runner = None
+        self.joint_states = None
+        self.diagnostics = None
+        self._timers = []
+        self.create_subscription(JointState, 'joint_setpoints', self._on_setpoint, SETPOINT_QOS)
+        self.create_service(Trigger, '~/estop', self._service(lambda core: core.estop()))
+        self.create_service(Trigger, '~/recover', self._service(lambda core: core.recover()))
+        self.create_service(Trigger, '~/zero', self._service(lambda core: core.zero()))
+        if self.get_parameter('autostart').value and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+            self.trigger_activate()
+
+    # ---- lifecycle --------------------------------------------------------------------------------
+
+    def on_configure(self, state):
+        names = list(DEFAULTS)
+        values = {name: self.get_parameter(name).value for name in names}
+        try:
+            config = BridgeConfig.from_parameters(values)
+        except (ValueError, TypeError) as error:
+            self.get_logger().error(f'configuration refused: {error}')
+            return TransitionCallbackReturn.FAILURE
+        core = BridgeCore(config)
+        try:
+            core.open()
+        except Exception as error:  # noqa: BLE001 - python-can backends raise many types
+            self.get_logger().error(f'cannot open CAN bus {config.bus}: {error}')
+            return TransitionCallbackReturn.FAILURE
+        runner = BridgeRunner(core)
+        runner.start()
+        try:
+            core.configure_drives()
+        except DriveNotAnswering as error:
+            self.get_logger().error(f'staying unconfigured: {error}')
+            runner.stop()
+            core.close()
+            return TransitionCallbackReturn.FAILURE
+        self.core, self.runner = core, runner
+        self.joint_states = self.create_lifecycle_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+        self.diagnostics = self.create_lifecycle_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._timers = [self.create_timer(config.feedback_period, self._publish_joint_states),
+                        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)]
+        self.get_logger().info(f'{config.protocol} drives {config.node_ids} answer on {config.bus}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        self.core.activate()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state):
+        self.core.deactivate()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state):
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state):
+        self.get_logger().error('lifecycle error: disabling both drives')
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self):
+        """Stop the loop, disable both drives and close the bus, then drop publishers and timers."""
+        if self.runner is not None:
+            self.runner.stop()
+        if self.core is not None:
+            self.core.close()
+        self.core = self.runner = None
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
+        for publisher in (self.joint_states, self.diagnostics):
+            if publisher is not None:
+                self.destroy_lifecycle_publisher(publisher)
+        self.joint_states = self.diagnostics = None
+
+    def close(self):
+        """Disable the drives and close the bus (process exit)."""
+        self._release()
+
+    # ---- callbacks (none of them blocks) ----------------------------------------------------------
+
+    def _on_setpoint(self, msg):
+        core = self.core
+        if core is None:
+            self.get_logger().warning('setpoint ignored: bridge not configured', throttle_duration_sec=2.0)
+            return
+        try:
+            core.set_setpoint(msg.name, msg.position, msg.velocity)
+        except SetpointRejected as refused:
+            self.get_logger().warning(f'setpoint rejected: {refused}', throttle_duration_sec=1.0)
+
+    def _service(self, action):
+        def handle(request, response):
+            core = self.core
+            if core is None:
+                response.success, response.message = False, 'bridge not configured'
+            else:
+                response.success, response.message = action(core)
+            if response.success:
+                self.get_logger().info(response.message)
+            else:
+                self.get_logger().warning(response.message)
+            return response
+        return handle
+
+    def _publish_joint_states(self):
+        core, publisher = self.core, self.joint_states
+        if core is None or publisher is None:
+            return
+        snap = core.snapshot()
+        if not snap.have_feedback:
+            return
+        msg = JointState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = list(snap.names)
+        msg.position, msg.velocity, msg.effort = list(snap.position), list(snap.velocity), list(snap.effort)
+        publisher.publish(msg)
+
+    def _publish_diagnostics(self):
+        core, publisher = self.core, self.diagnostics
+        if core is None or publisher is None:
+            return
+        if self.runner is not None and not self.runner.is_alive():
+            core.bus_failed('the bridge loop thread died; restarting it')
+            self.runner = BridgeRunner(core)
+            self.runner.start()
+        snap = core.snapshot()
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        values = {'state': snap.state.value, 'frames_per_s': f'{snap.frames_per_s:.0f}',
+                  'bus_load_percent': f'{snap.bus_load_percent:.1f}', **snap.counters}
+        if snap.events:
+            values['last_event'] = snap.events[-1][1]
+        msg.status.append(diagnostic_status('can_bridge', LEVEL_OF_STATE[snap.state], snap.reason, values))
+        for drive in snap.drives:
+            level = DiagnosticStatus.ERROR if drive.fault else DiagnosticStatus.OK
+            msg.status.append(diagnostic_status(
+                f'can_bridge: {drive.joint}', level, drive.text or drive.state,
+                {'node_id': drive.node_id, 'state': drive.state, 'enabled': drive.enabled,
+                 'error_code': f'0x{drive.error_code:X}', 'feedback_age_ms': f'{drive.feedback_age * 1e3:.1f}'}))
+        publisher.publish(msg)
+
+
+def main(args=None):
+    """Run the node until SIGINT / SIGTERM (which disable both drives before the exit)."""
+    return run(CanBridgeNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,141 @@
+"""Topic-level tests of the can_bridge lifecycle node against simulated controllers (virtual bus).
+
+The node, a test node and the simulated controllers share one process (python-can's virtual bus
+does not cross processes; test_can_remote.py does that part).
+"""
+import itertools
+import math
+
+import can
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lifecycle_msgs.msg import State as LifecycleState
+from rclpy.lifecycle import TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from ros_helpers import wait_until
+from snakeboard_gaits.drives.config import BridgeConfig, load_parameters
+from snakeboard_gaits.drives.sim import SimControllers, SimRunner
+from snakeboard_gaits.nodes.can_bridge import CanBridgeNode
+from snakeboard_gaits.nodes.common import SETPOINT_QOS
+from ros_helpers import ROBOT_YAML, harness  # noqa: F401 - the fixture
+
+JOINTS = ['front_joint', 'rear_joint']
+_channels = itertools.count()
+# Wider watchdog and staleness margins than on the robot: here the bridge, the simulated drives and
+# two executors share one interpreter on a loaded 2-core machine.
+MARGINS = {'can.drive_heartbeat_timeout': 0.5, 'can.feedback_timeout_periods': 60}
+
+
+def bridge_parameters(channel, protocol):
+    values = {'can.channel': channel, 'can.protocol': protocol, 'can.interface': 'virtual', **MARGINS}
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+@pytest.fixture
+def simulated(request):
+    """Simulated controllers of the given protocol on a fresh virtual channel: (channel, sims)."""
+    protocol = getattr(request, 'param', 'cia402')
+    channel = f'node-test-{next(_channels)}'
+    params = load_parameters(ROBOT_YAML)
+    params.update({'can.protocol': protocol, 'can.interface': 'virtual', 'can.channel': channel, **MARGINS})
+    bus = can.Bus(interface='virtual', channel=channel)
+    sims = SimControllers(BridgeConfig.from_parameters(params), bus)
+    runner = SimRunner(sims)
+    runner.start()
+    yield channel, protocol, sims
+    runner.stop()
+    bus.shutdown()
+
+
+def bridge_status(diagnostics):
+    """The bridge's own DiagnosticStatus of the newest DiagnosticArray, or None."""
+    for array in reversed(diagnostics):
+        for status in array.status:
+            if status.name == 'can_bridge':
+                return status
+    return None
+
+
+def wait_for_state(node, state, timeout=5.0):
+    try:
+        wait_until(lambda: node.core.state.value == state, timeout, what=f'the bridge {state}')
+    except AssertionError as error:
+        raise AssertionError(f'{error}; events: {node.core.snapshot().events}') from None
+
+
+def value_of(status, key):
+    return next((kv.value for kv in status.values if kv.key == key), None)
+
+
+@pytest.mark.parametrize('simulated', ['cia402', 'odrive'], indirect=True)
+def test_setpoints_in_joint_states_out_estop_recover(harness, simulated):  # noqa: F811
+    channel, protocol, sims = simulated
+    node = harness.add(CanBridgeNode(context=harness.context,
+                                     parameter_overrides=bridge_parameters(channel, protocol)))
+    assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    states = harness.collect(JointState, 'joint_states')
+    diagnostics = harness.collect(DiagnosticArray, '/diagnostics')
+    publisher = harness.node.create_publisher(JointState, 'joint_setpoints', SETPOINT_QOS)
+    harness.wait_for_subscribers(publisher)
+    harness.wait_for_publishers('joint_states')
+    wait_for_state(node, 'active')
+
+    # A slow ramp to (0.3, -0.2) rad, streamed as fast as the test thread goes (>= 100 Hz here).
+    target = (0.3, -0.2)
+
+    def publish(fraction):
+        msg = JointState(name=list(reversed(JOINTS)),
+                         position=[target[1] * fraction, target[0] * fraction], velocity=[0.0, 0.0])
+        publisher.publish(msg)
+
+    steps = iter(range(10_000))
+
+    def ramp_done():
+        k = next(steps)
+        publish(min(1.0, k / 200))
+        return k > 250 and states and all(abs(p - t) < 0.01 for p, t in zip(states[-1].position, target))
+    try:
+        wait_until(ramp_done, 20.0, interval=0.005, what='joint_states to reach the setpoint')
+    except AssertionError as error:
+        raise AssertionError(f'{error}: last {states[-1:]}; events {node.core.snapshot().events}') from None
+    assert states[-1].name == JOINTS and len(states[-1].effort) == 2
+    assert all(math.isfinite(v) for v in states[-1].velocity)
+
+    publisher.publish(JointState(name=['front_joint', 'elbow'], position=[0.0, 0.0]))
+    wait_until(lambda: node.core.counters['setpoints_rejected'] >= 1, 5.0, what='the bad setpoint refused')
+
+    response = harness.call(Trigger, '/can_bridge/estop')
+    assert response.success
+    wait_until(lambda: all(sims.stopped()), 5.0, what='both motors stopped')
+    wait_until(lambda: (s := bridge_status(diagnostics)) is not None and value_of(s, 'state') == 'estop',
+               10.0, what='diagnostics reporting the estop')
+    assert bridge_status(diagnostics).level == DiagnosticStatus.WARN
+
+    response = harness.call(Trigger, '/can_bridge/recover')
+    assert response.success, response.message
+    wait_for_state(node, 'active')
+    assert not any(sims.stopped())
+    zero = harness.call(Trigger, '/can_bridge/zero')
+    assert not zero.success and 'disabled' in zero.message
+
+    assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+    wait_until(lambda: all(sims.stopped()), 5.0, what='both motors disabled by deactivate')
+    assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+    assert node.core is None
+
+
+def test_configure_fails_and_names_the_missing_controller(harness):  # noqa: F811
+    """No controller on the bus: configure fails within the answer timeout, the node stays
+    unconfigured and the services say so."""
+    channel = f'node-test-empty-{next(_channels)}'
+    params = bridge_parameters(channel, 'cia402') + [Parameter('can.cia402.sdo_timeout', value=0.05)]
+    node = harness.add(CanBridgeNode(context=harness.context, parameter_overrides=params))
+    assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+    assert node.core is None
+    assert node._state_machine.current_state[0] == LifecycleState.PRIMARY_STATE_UNCONFIGURED
+    response = harness.call(Trigger, '/can_bridge/estop')
+    assert not response.success and 'not configured' in response.message
