@@ -20,6 +20,27 @@ class Gait(ABC):
     def __call__(self, t):
         return self.evaluate(t)[0]
 
+    def mean(self, samples=4096):
+        """Time average of r over one period, shape (2,) (uniform samples: exact for trig polynomials)."""
+        t = np.arange(samples) * (self.period / samples)
+        return self.evaluate(t)[0].mean(axis=0)
+
+    def with_period(self, period):
+        """The same closed curve traversed in ``period`` seconds (velocities and accelerations scale)."""
+        return RetimedGait(self, period)
+
+    def with_amplitude(self, scale, about=None):
+        """The loop scaled by ``scale`` (scalar or per joint) about ``about`` (default: :meth:`mean`)."""
+        return ScaledGait(self, scale, about)
+
+
+def check_period(period):
+    """Return ``period`` as a float, or raise ValueError unless it is a positive finite number."""
+    if isinstance(period, bool) or not isinstance(period, (int, float, np.floating, np.integer)) \
+            or not (np.isfinite(period) and period > 0):
+        raise ValueError(f'period must be a positive finite number of seconds, got {period!r}')
+    return float(period)
+
 
 class SinusoidGait(Gait):
     """phi_i(t) = offset_i + sum_k a_ik sin(k w t) + b_ik cos(k w t), w = 2 pi / period.
@@ -36,20 +57,78 @@ class SinusoidGait(Gait):
         if self.sin_coeffs.shape != self.cos_coeffs.shape or self.sin_coeffs.shape[0] != 2:
             raise ValueError('sin_coeffs and cos_coeffs must both have shape (2, K)')
         self.offset = np.asarray(offset, dtype=float)
-        if not (np.isfinite(period) and period > 0):
-            raise ValueError(f'period must be a positive finite number, got {period!r}')
-        self.period = float(period)
+        self.period = check_period(period)
         self.name = name
 
     def evaluate(self, t):
-        t = np.asarray(t, dtype=float)
-        w = 2.0 * np.pi / self.period
-        k = np.arange(1, self.sin_coeffs.shape[1] + 1)
-        phase = np.multiply.outer(t, k * w)                  # (..., K)
-        s, c = np.sin(phase), np.cos(phase)
-        a, b = self.sin_coeffs, self.cos_coeffs              # (2, K)
-        kw = k * w
-        r = self.offset + s @ a.T + c @ b.T
-        rdot = c @ (a * kw).T - s @ (b * kw).T
-        rddot = -(s @ (a * kw**2).T) - c @ (b * kw**2).T
-        return r, rdot, rddot
+        """Return ``(r, rdot, rddot)``, each of shape ``np.shape(t) + (2,)``."""
+        return fourier_series(t, self.offset, self.sin_coeffs, self.cos_coeffs, self.period)
+
+
+def fourier_series(t, offset, sin_coeffs, cos_coeffs, period):
+    """Evaluate J Fourier series and their first two time derivatives, exactly.
+
+    Parameters
+    ----------
+    t : array_like
+        Times in seconds.
+    offset : array_like, shape (J,)
+    sin_coeffs, cos_coeffs : ndarray, shape (J, K)
+        Row j is series j, column k-1 multiplies ``sin(k w t)`` / ``cos(k w t)``, ``w = 2 pi / period``.
+    period : float
+
+    Returns
+    -------
+    value, first, second : ndarray, shape ``np.shape(t) + (J,)``
+    """
+    t = np.asarray(t, dtype=float)
+    kw = np.arange(1, sin_coeffs.shape[1] + 1) * (2.0 * np.pi / period)
+    phase = np.multiply.outer(t, kw)                         # (..., K)
+    s, c = np.sin(phase), np.cos(phase)
+    a, b = sin_coeffs, cos_coeffs                            # (J, K)
+    value = offset + s @ a.T + c @ b.T
+    first = c @ (a * kw).T - s @ (b * kw).T
+    second = -(s @ (a * kw**2).T) - c @ (b * kw**2).T
+    return value, first, second
+
+
+class RetimedGait(Gait):
+    """``gait`` run at another period: r(t) = r0(t k), rdot = k rdot0, rddot = k^2 rddot0, k = T0 / T."""
+
+    def __init__(self, gait, period):
+        self.gait = gait
+        self.period = check_period(period)
+        self.name = gait.name
+        self._factor = gait.period / self.period
+
+    def evaluate(self, t):
+        """Return ``(r, rdot, rddot)``, each of shape ``np.shape(t) + (2,)``."""
+        r, rdot, rddot = self.gait.evaluate(np.asarray(t, dtype=float) * self._factor)
+        return r, rdot * self._factor, rddot * self._factor**2
+
+
+class ScaledGait(Gait):
+    """``gait`` scaled about a centre c: r = c + s (r0 - c), rdot = s rdot0, rddot = s rddot0.
+
+    Parameters
+    ----------
+    gait : Gait
+    scale : float or (float, float)
+        Positive amplitude factor, one for both joints or one per joint.
+    about : (float, float), optional
+        The centre; default the gait's time average (its offset for a sinusoid).
+    """
+
+    def __init__(self, gait, scale, about=None):
+        scale = np.broadcast_to(np.asarray(scale, dtype=float), (2,))
+        if not np.all(np.isfinite(scale) & (scale > 0)):
+            raise ValueError(f'amplitude scale must be positive and finite, got {scale.tolist()}')
+        self.gait, self.scale = gait, scale
+        self.center = gait.mean() if about is None else np.asarray(about, dtype=float)
+        self.period = gait.period
+        self.name = gait.name
+
+    def evaluate(self, t):
+        """Return ``(r, rdot, rddot)``, each of shape ``np.shape(t) + (2,)``."""
+        r, rdot, rddot = self.gait.evaluate(t)
+        return self.center + self.scale * (r - self.center), self.scale * rdot, self.scale * rddot
