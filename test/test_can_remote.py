@@ -1,12 +1,13 @@
-"""Separate processes on one bus through python-can-remote (bound to 127.0.0.1): the bridge node,
-motor_sim and an observer. The bridge killed with SIGKILL -> the drives stop by themselves; SIGTERM
--> the bridge disables them before it exits.
+"""Separate processes on one bus through python-can-remote (bound to 127.0.0.1), and on socketcan
+vcan0 where the kernel has it: the bridge node, motor_sim and an observer. The bridge killed with
+SIGKILL -> the drives stop by themselves; SIGTERM -> the bridge disables them before it exits.
 
 Margins for the relay (frames occasionally ~80 ms late on this machine): drive heartbeat consumer /
 ODrive watchdog 0.2 s, feedback staleness 40 periods (0.2 s).
 """
 import re
 import socket
+from pathlib import Path
 import subprocess
 import sys
 import tempfile
@@ -51,10 +52,10 @@ def remote_server():
     server.wait(10)
 
 
-def config_file(tmp_path, protocol, url):
+def config_file(tmp_path, protocol, interface, channel):
     document = yaml.safe_load(ROBOT_YAML.read_text())
     can_section = document['/**']['ros__parameters']['can']
-    can_section.update({'protocol': protocol, 'interface': 'remote', 'channel': url,
+    can_section.update({'protocol': protocol, 'interface': interface, 'channel': channel,
                         'drive_heartbeat_timeout': DRIVE_TIMEOUT, 'feedback_timeout_periods': 40})
     path = tmp_path / 'robot.yaml'
     path.write_text(yaml.safe_dump(document))
@@ -64,8 +65,8 @@ def config_file(tmp_path, protocol, url):
 class Observer:
     """A third client on the shared bus, collecting every frame with its receive time."""
 
-    def __init__(self, url):
-        self.bus = can.Bus(interface='remote', channel=url)
+    def __init__(self, interface, channel):
+        self.bus = can.Bus(interface=interface, channel=channel)
         self.frames = []
 
     def pump(self, seconds):
@@ -90,12 +91,25 @@ def sim_states(output):
 
 @pytest.mark.parametrize('protocol', ['cia402', 'odrive'])
 def test_bridge_and_motor_sim_in_separate_processes(protocol, remote_server, tmp_path, harness):  # noqa: F811
-    path = config_file(tmp_path, protocol, remote_server)
+    run_end_to_end(protocol, 'remote', remote_server, tmp_path, harness)
+
+
+@pytest.mark.parametrize('protocol', ['cia402', 'odrive'])
+def test_the_same_on_socketcan_vcan0(protocol, tmp_path, harness):  # noqa: F811
+    if not Path('/sys/class/net/vcan0').exists():
+        pytest.skip('no vcan0 on this machine (modprobe vcan; ip link add dev vcan0 type vcan; '
+                    'ip link set up vcan0)')
+    run_end_to_end(protocol, 'socketcan', 'vcan0', tmp_path, harness)
+
+
+def run_end_to_end(protocol, interface, channel, tmp_path, harness):  # noqa: F811
+    """Setpoints -> joint_states across processes, SIGKILL -> drives stop, SIGTERM -> disabled."""
+    path = config_file(tmp_path, protocol, interface, channel)
     sim_log = tempfile.TemporaryFile(mode='w+')
     sim = subprocess.Popen([sys.executable, '-m', 'snakeboard_gaits.tools.motor_sim',
                             '--config', str(path), '--status-period', '0.1'],
                            stdout=sim_log, stderr=subprocess.STDOUT, text=True)
-    observer = Observer(remote_server)
+    observer = Observer(interface, channel)
     bridge = None
     try:
         states = harness.collect(JointState, 'joint_states')

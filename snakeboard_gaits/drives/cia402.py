@@ -139,6 +139,12 @@ def eds_path():
     return str(resources.files('snakeboard_gaits.drives').joinpath('data/cia402_drive.eds'))
 
 
+def sent_by_master(cob_id, master_id):
+    """Whether a COB-ID is one the master (the bridge) sends: NMT, SYNC, RPDO, SDO request, its heartbeat."""
+    return (cob_id in (NMT_ID, SYNC_ID, HEARTBEAT_BASE + master_id)
+            or any(base < cob_id <= base + 0x7F for base in (*RPDO_BASE, SDO_RX_BASE)))
+
+
 def nmt_frame(command, node_id=0):
     """NMT module control frame; ``node_id`` 0 addresses every node."""
     return can.Message(arbitration_id=NMT_ID, data=bytes([int(command), node_id]), is_extended_id=False)

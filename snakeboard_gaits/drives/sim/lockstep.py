@@ -16,10 +16,22 @@ _channels = itertools.count()
 
 
 class SimClock:
-    """A clock that only moves when told to."""
+    """A clock that only moves when told to, in whole microseconds.
 
-    def __init__(self, start=0.0):
-        self.now = start
+    ``now`` is the correctly rounded value of a decimal number of microseconds, so the times written to
+    a trace (6 decimals) read back as exactly the same floats.
+    """
+
+    def __init__(self):
+        self._us = 0
+
+    @property
+    def now(self):
+        return self._us / 1_000_000
+
+    def advance(self, seconds):
+        """Move forward by ``seconds`` (rounded to a microsecond)."""
+        self._us += round(seconds * 1_000_000)
 
     def __call__(self):
         return self.now
@@ -107,7 +119,7 @@ class Lockstep:
                 self.core.tick()
             self.exchange()
             for _ in range(per_tick):
-                self.clock.now += dt
+                self.clock.advance(dt)
                 self.sims.step()
                 self.exchange()
             snapshots.append(self.core.snapshot())
