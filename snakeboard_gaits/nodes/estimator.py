@@ -107,6 +107,7 @@ class Estimator(Node):
         self._core = None
         self.params = ValidatedParameters(self, self.PARAMETERS, self._apply)
         self._measured = None                  # (stamp ns, (x, y, theta)) of the newest measured pose
+        self._epoch_ns = None                  # stamp of the stream's first sample: time origin of the core
         self._pending_measured = deque(maxlen=PENDING_MEASUREMENTS)
         self._history = deque(maxlen=HISTORY)  # (t, x, y, theta) of integrated samples
         self._path = deque(maxlen=self.params['path_length'])
@@ -134,13 +135,13 @@ class Estimator(Node):
             from snakeboard_gaits.estimation import ReducedEstimator
             model = build_model(values)
             self._core = ReducedEstimator(model, pose0=tuple(values['initial_pose']), max_gap=values['max_gap'])
+            self._epoch_ns = None              # a new core: the next sample starts a new stream
             self._reset_state()
         if old and values['path_length'] != old['path_length']:
             self._path = deque(self._path, maxlen=values['path_length'])
 
     def _reset_state(self):
-        """Forget the time origin, the updates and the error statistics (the core is reset by the caller)."""
-        self._epoch_ns = None
+        """Forget the predicted history and the error statistics (the caller resets the core)."""
         self._since_publish = 0
         self._publishes = 0
         self._errors = ErrorStatistics()
@@ -185,7 +186,7 @@ class Estimator(Node):
             return
         if self._epoch_ns is None:
             self._start(stamp)
-        reason = self._core.push((stamp - self._epoch_ns) * 1e-9, np.array(r), np.array(rdot))
+        reason = self._core.push((stamp - self._epoch_ns) * 1e-9, r, rdot)
         if reason:
             self._last_rejection = reason
             self.get_logger().warning(f'joint_states sample rejected: {reason}', throttle_duration_sec=2.0)
@@ -218,12 +219,15 @@ class Estimator(Node):
 
     # --- output ----------------------------------------------------------------------------------
     def _update(self):
-        """Integrate what was pushed and publish the prediction at the last sample's stamp."""
-        self._core.flush()
+        """Integrate what was pushed and publish the prediction at the last accepted sample's stamp."""
+        track = self._core.flush()
         state = self._core.state
         stamp = self._to_stamp(state.t)
         x, y, theta = (float(v) for v in state.pose)
-        self._history.append((state.t, x, y, theta))
+        if track:
+            self._history.extend(zip(track['t'], *track['pose'].T))
+        else:                                          # the stream's first sample: the start pose
+            self._history.append((state.t, x, y, theta))
 
         pose = PoseStamped()
         pose.header.stamp, pose.header.frame_id = stamp, self.params['odom_frame']
