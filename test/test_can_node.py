@@ -122,6 +122,16 @@ def test_setpoints_in_joint_states_out_estop_recover(harness, simulated):  # noq
     zero = harness.call(Trigger, '/can_bridge/zero')
     assert not zero.success and 'disabled' in zero.message
 
+    # The bridge loop thread dies: the diagnostics timer notices, faults (both stop) and restarts it.
+    dead = node.runner
+    dead.stop()
+    wait_until(lambda: node.runner is not dead and node.runner.is_alive(), 5.0, what='a new loop thread')
+    assert node.core.state.value == 'fault' and 'thread died' in node.core.reason
+    wait_until(lambda: all(sims.stopped()), 5.0, what='both motors stopped after the loop died')
+    wait_until(lambda: node.core.bus_ok, 5.0, what='the bus reopened')
+    assert harness.call(Trigger, '/can_bridge/recover').success
+    wait_for_state(node, 'active')
+
     assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
     wait_until(lambda: all(sims.stopped()), 5.0, what='both motors disabled by deactivate')
     assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS

@@ -299,14 +299,18 @@ def test_bus_failure_faults_reopens_rate_limited_and_recovers(failure):
         r.close()
 
 
-def test_error_frame_faults():
+def test_error_frames_fault_unless_informative():
     r = Lockstep()
     r.configure()
     r.activate()
     try:
+        r.observer.send(can.Message(arbitration_id=0x002, is_error_frame=True, data=bytes(8)))
+        r.observer.send(can.Message(arbitration_id=0x004, is_error_frame=True, data=bytes([0, 0x40]) + bytes(6)))
+        assert r.run(2)[-1].state is State.ACTIVE
         r.observer.send(can.Message(arbitration_id=0x040, is_error_frame=True, data=bytes(8)))
         snaps = r.run(2)
         assert snaps[0].state is State.FAULT and 'bus-off' in snaps[0].reason
+        assert r.core.counters['error_frames'] == 3
     finally:
         r.close()
 

@@ -30,7 +30,7 @@ import can
 import numpy as np
 
 from snakeboard_gaits.drives import cia402, odrive
-from snakeboard_gaits.drives.bus import BusLoad, BusPort, describe_error_frame
+from snakeboard_gaits.drives.bus import BusLoad, BusPort, describe_error_frame, is_fault
 from snakeboard_gaits.drives.interface import Command, DriveNotAnswering
 
 PROTOCOL_CLASSES = {'cia402': cia402.Cia402Protocol, 'odrive': odrive.ODriveProtocol}
@@ -321,7 +321,11 @@ class BridgeCore:
             self.load.add(now, msg)
             self.counters['frames_rx'] += 1
             if msg.is_error_frame:
-                self.bus_failed(describe_error_frame(msg))
+                self.counters['error_frames'] += 1
+                if is_fault(msg):
+                    self.bus_failed(describe_error_frame(msg))
+                else:
+                    self._event(f'error frame (no fault): {describe_error_frame(msg)}')
                 return
             self.protocol.on_frame(msg)
             for drive in self.drives:

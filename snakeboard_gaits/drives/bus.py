@@ -12,6 +12,21 @@ ERROR_CLASSES = {
 }
 
 
+# Error classes that report a state, not a failure: lost arbitration, a completed restart, and a
+# controller problem whose only bit is "back to error active" (data[1] == 0x40).
+_INFORMATIVE = 0x002 | 0x100
+_CONTROLLER_PROBLEM, _BACK_TO_ERROR_ACTIVE = 0x004, 0x40
+
+
+def is_fault(msg):
+    """Whether an error frame reports a failure the bridge must stop for (bus-off, no ACK, TX
+    timeout, bus or protocol errors, overflow or error-passive controller states)."""
+    classes = msg.arbitration_id & ~_INFORMATIVE
+    if classes == _CONTROLLER_PROBLEM and len(msg.data) > 1 and msg.data[1] == _BACK_TO_ERROR_ACTIVE:
+        return False
+    return bool(classes)
+
+
 def describe_error_frame(msg):
     """Human-readable error classes of an error frame."""
     names = [name for bit, name in ERROR_CLASSES.items() if msg.arbitration_id & bit]

@@ -1,0 +1,237 @@
+"""CAN bridge benchmark: latencies, bus load and CPU per process, for both protocols and three rates.
+
+Per protocol and control rate (200, 500, 1000 Hz) it runs, in separate processes on one bus through
+python-can-remote (127.0.0.1): can_bridge_node, motor_sim and this script (setpoint publisher,
+joint_states subscriber, bus observer). Printed:
+
+- setpoint -> frame: ``joint_setpoints`` published -> the first frame carrying that position seen by
+  the observer (includes the wait for the next control tick and the relay, ~0.2 ms);
+- feedback -> joint_states: a feedback frame seen by the observer -> the ``joint_states`` message
+  with its position received here (includes the wait for the 100 Hz joint_states timer);
+- bus load: frames/s and % of the bit rate, counted on the observer (bits with worst-case stuffing),
+  and the same computed exactly from the lockstep simulation;
+- CPU per process (user + system time / wall time) of the bridge, motor_sim and the relay server.
+
+Usage: ``.venv/bin/python benchmarks/bench_can.py [--seconds 4] [--rates 200 500 1000]``.
+"""
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
+
+import can  # noqa: E402
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+import yaml  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from snakeboard_gaits.drives import cia402, odrive  # noqa: E402
+from snakeboard_gaits.drives.bus import frame_bits  # noqa: E402
+from snakeboard_gaits.drives.config import BridgeConfig, load_parameters  # noqa: E402
+from snakeboard_gaits.drives.sim.lockstep import Lockstep  # noqa: E402
+from snakeboard_gaits.nodes.common import JOINT_STATE_QOS, SETPOINT_QOS  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+STEP = 1e-3          # rad between consecutive benchmark setpoints (8 encoder counts through the belt)
+PUBLISH_PERIOD = 0.0073   # s; not a multiple of any control period, so every tick phase is sampled
+
+
+def cpu_seconds(pid):
+    """User + system CPU time [s] of a process, from /proc."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def percentiles(values):
+    if not values:
+        return 'n/a'
+    p50, p99 = np.percentile(np.array(values) * 1e3, [50, 99])
+    return f'p50 {p50:6.2f} ms  p99 {p99:6.2f} ms  (n={len(values)})'
+
+
+def lockstep_load(protocol, rate):
+    """Exact frames/s and % of the bit rate of one second of gait following, simulated."""
+    rig = Lockstep({'can.protocol': protocol, 'can.control_rate': float(rate)})
+    try:
+        rig.configure()
+        rig.activate(max_periods=int(rate))
+        rig.seen.clear()
+        periods = int(rate)
+        rig.run(periods, lambda t: (['front_joint', 'rear_joint'], [0.3 * np.sin(3 * t), 0.0], [0.9 * np.cos(3 * t), 0.0]))
+        bits = sum(frame_bits(m) for _, m in rig.seen)
+        seconds = periods / rate
+        return len(rig.seen) / seconds, 100 * bits / seconds / rig.config.bus['bitrate']
+    finally:
+        rig.close()
+
+
+class Probe:
+    """This script's side: setpoint publisher, joint_states subscriber and the bus observer."""
+
+    def __init__(self, url, config):
+        self.config = config
+        self.node = rclpy.create_node('can_bench_probe')
+        self.publisher = self.node.create_publisher(JointState, 'joint_setpoints', SETPOINT_QOS)
+        self.states = []
+        self.node.create_subscription(JointState, 'joint_states',
+                                      lambda m: self.states.append((time.monotonic(), m.position[0])),
+                                      JOINT_STATE_QOS)
+        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor.add_node(self.node)
+        threading.Thread(target=self.executor.spin, daemon=True).start()
+        self.bus = can.Bus(interface='remote', channel=url)
+        self.frames = []
+        self._stop = threading.Event()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        while not self._stop.is_set():
+            msg = self.bus.recv(0.05)
+            if msg is not None:
+                self.frames.append((time.monotonic(), msg))
+
+    def decode(self, msg):
+        """(kind, joint-0 position [rad]) of a front-drive setpoint or feedback frame, else None."""
+        node = self.config.node_ids[0]
+        t = self.config.transmissions[0]
+        cob = msg.arbitration_id
+        if self.config.protocol == 'cia402':
+            if cob == cia402.RPDO_BASE[0] + node:
+                return 'setpoint', t.to_joint(cia402.unpack_pdo(cia402.RPDO_MAPPING[0], msg.data)[1])
+            if cob == cia402.TPDO_BASE[0] + node:
+                return 'feedback', t.to_joint(cia402.unpack_pdo(cia402.TPDO_MAPPING[0], msg.data)[1])
+        elif cob == odrive.arbitration_id(node, odrive.Cmd.SET_INPUT_POS):
+            return 'setpoint', t.to_joint(odrive.decode_set_input_pos(msg.data)[0])
+        elif cob == odrive.arbitration_id(node, odrive.Cmd.GET_ENCODER_ESTIMATES):
+            return 'feedback', t.to_joint(np.frombuffer(bytes(msg.data), '<f4')[0])
+        return None
+
+    def close(self):
+        self._stop.set()
+        self._reader.join()
+        self.bus.shutdown()
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def measure(protocol, rate, seconds, url, workdir):
+    """Run one protocol at one rate; returns the printed report lines."""
+    params = load_parameters(REPO / 'config' / 'robot.yaml')
+    document = yaml.safe_load((REPO / 'config' / 'robot.yaml').read_text())
+    section = document['/**']['ros__parameters']['can']
+    section.update({'protocol': protocol, 'interface': 'remote', 'channel': url, 'control_rate': float(rate),
+                    'drive_heartbeat_timeout': 0.2, 'feedback_timeout_periods': int(0.2 * rate)})
+    path = Path(workdir) / f'{protocol}-{rate}.yaml'
+    path.write_text(yaml.safe_dump(document))
+    params.update({f'can.{k}': v for k, v in section.items() if not isinstance(v, dict)})
+    config = BridgeConfig.from_parameters(params)
+    logs = tempfile.TemporaryFile()
+    sim = subprocess.Popen([str(BIN / 'motor_sim'), '--config', str(path), '--status-period', '0'],
+                           stdout=logs, stderr=subprocess.STDOUT)
+    bridge = subprocess.Popen([str(BIN / 'can_bridge_node'), '--ros-args', '--params-file', str(path),
+                               '-p', 'autostart:=true'], stdout=logs, stderr=subprocess.STDOUT)
+    probe = Probe(url, config)
+    try:
+        deadline = time.monotonic() + 20
+        while not probe.states and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if not probe.states:
+            return [f'{protocol} {rate} Hz: no joint_states within 20 s (bridge did not come up)']
+        published = []
+        start = time.monotonic()
+        cpu0 = {name: cpu_seconds(p.pid) for name, p in (('can_bridge_node', bridge), ('motor_sim', sim))}
+        k = 0
+        while time.monotonic() - start < seconds:
+            k += 1
+            position = (k % 400) * STEP if (k // 400) % 2 == 0 else (400 - k % 400) * STEP
+            published.append((time.monotonic(), position))
+            probe.publisher.publish(JointState(name=['front_joint', 'rear_joint'], position=[position, 0.0]))
+            time.sleep(PUBLISH_PERIOD)
+        wall = time.monotonic() - start
+        cpu = {name: (cpu_seconds(p.pid) - cpu0[name]) / wall for name, p in
+               (('can_bridge_node', bridge), ('motor_sim', sim))}
+        time.sleep(0.1)
+        frames = [(t, m) for t, m in probe.frames if start <= t <= start + wall]
+        decoded = [(t, probe.decode(m)) for t, m in frames]
+        setpoint_frames = [(t, v) for t, d in decoded if d and d[0] == 'setpoint' for v in [d[1]]]
+        feedback_frames = [(t, v) for t, d in decoded if d and d[0] == 'feedback' for v in [d[1]]]
+        to_frame = []
+        for t_pub, value in published[1:-1]:
+            hit = next((t for t, v in setpoint_frames if t >= t_pub and abs(v - value) < STEP / 4), None)
+            if hit is not None:
+                to_frame.append(hit - t_pub)
+        to_state = []
+        for t_state, value in probe.states:
+            source = [t for t, v in feedback_frames if t <= t_state and abs(v - value) < 1e-9]
+            if source and start <= t_state <= start + wall:
+                to_state.append(t_state - source[-1])
+        bits = sum(frame_bits(m) for _, m in frames)
+        exact_frames, exact_percent = lockstep_load(protocol, rate)
+        return [f'{protocol:6s} {rate:4d} Hz  setpoint->frame        {percentiles(to_frame)}',
+                f'{protocol:6s} {rate:4d} Hz  feedback->joint_states {percentiles(to_state)}',
+                f'{protocol:6s} {rate:4d} Hz  bus load observed {len(frames) / wall:7.0f} frames/s '
+                f'{100 * bits / wall / config.bus["bitrate"]:5.1f} %   simulated exactly {exact_frames:7.0f} '
+                f'frames/s {exact_percent:5.1f} % of {config.bus["bitrate"] / 1e6:g} Mbit/s',
+                f'{protocol:6s} {rate:4d} Hz  CPU ' + '  '.join(f'{n} {100 * c:5.1f} %' for n, c in cpu.items())]
+    finally:
+        probe.close()
+        for process in (bridge, sim):
+            process.terminate()
+            process.wait(10)
+
+
+def main(args=None):
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=4.0, help='measurement time per run [s]')
+    parser.add_argument('--rates', type=int, nargs='+', default=[200, 500, 1000], help='control rates [Hz]')
+    parser.add_argument('--protocols', nargs='+', default=['cia402', 'odrive'], choices=['cia402', 'odrive'])
+    options = parser.parse_args(args)
+    port = free_port()
+    server = subprocess.Popen([sys.executable, '-m', 'can_remote', '-i', 'virtual', '-c', 'bench', '-H',
+                               '127.0.0.1', '-p', str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f'ws://127.0.0.1:{port}/'
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            socket.create_connection(('127.0.0.1', port), timeout=0.2).close()
+            break
+        except OSError:
+            time.sleep(0.05)
+    rclpy.init()
+    try:
+        with tempfile.TemporaryDirectory() as workdir:
+            for protocol in options.protocols:
+                for rate in options.rates:
+                    server_cpu = cpu_seconds(server.pid)
+                    began = time.monotonic()
+                    for line in measure(protocol, rate, options.seconds, url, workdir):
+                        print(line, flush=True)
+                    print(f'{protocol:6s} {rate:4d} Hz  CPU python-can-remote server (whole run incl. start-up) '
+                          f'{100 * (cpu_seconds(server.pid) - server_cpu) / (time.monotonic() - began):5.1f} %',
+                          flush=True)
+    finally:
+        rclpy.shutdown()
+        server.terminate()
+        server.wait(10)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
