@@ -104,6 +104,13 @@ class Feeder:
         raise AssertionError('no estimator status')
 
 
+def compose(g0, g):
+    """SE(2) product g0 * g of poses (x, y, theta)."""
+    x0, y0, th0 = g0
+    return [x0 + math.cos(th0) * g[0] - math.sin(th0) * g[1], y0 + math.sin(th0) * g[0] + math.cos(th0) * g[1],
+            th0 + g[2]]
+
+
 def assert_final_pose(pose_msg, offline, tolerance):
     assert stamp_of(pose_msg) == T0_NS + int(round(PERIOD * 1e9))        # measurement time, not arrival
     np.testing.assert_allclose(pose_of(pose_msg), offline.final_pose, atol=tolerance, rtol=0)
@@ -222,14 +229,12 @@ def test_motion_capture_aligns_the_start_and_the_error_is_published(harness, off
         feeder.send(joint_state(stamp, r, rdot))
     final = pose_of(feeder.finish())
     # the prediction started at the measured pose: g0 * g_offline
-    X, Y, TH = offline.final_pose
-    expected = [x0 + math.cos(th0) * X - math.sin(th0) * Y, y0 + math.sin(th0) * X + math.cos(th0) * Y, th0 + TH]
-    np.testing.assert_allclose(final, expected, atol=TOLERANCE_200HZ)
+    np.testing.assert_allclose(final, compose((x0, y0, th0), offline.final_pose), atol=TOLERANCE_200HZ)
     # a measured pose half-way, offset by a known amount from the truth: the published error is that offset
     half = stream[len(stream) // 2][0]
     truth = offline.at((half - T0_NS) * 1e-9)['pose'][0]
-    tx, ty = x0 + math.cos(th0) * truth[0] - math.sin(th0) * truth[1], y0 + math.sin(th0) * truth[0] + math.cos(th0) * truth[1]
-    mocap.publish(measured(half, tx + 0.01, ty - 0.02, th0 + truth[2] + 0.03))
+    tx, ty, tth = compose((x0, y0, th0), truth)
+    mocap.publish(measured(half, tx + 0.01, ty - 0.02, tth + 0.03))
     wait_until(lambda: len(errors) > 0, what='pose_error')
     assert stamp_of(errors[-1]) == half and errors[-1].header.frame_id == 'odom'
     np.testing.assert_allclose(pose_of(errors[-1]), [0.01, -0.02, 0.03], atol=1e-4)

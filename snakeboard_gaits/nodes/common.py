@@ -94,6 +94,43 @@ def stamp_ns(stamp):
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def joint_sample(msg, joint_names, need_velocity=True):
+    """A stamped measurement from a JointState: ``(stamp_ns, positions, velocities)``.
+
+    As :func:`match_joints`, and an unstamped message (stamp zero) is refused: its measurement time
+    is unknown.
+    """
+    positions, velocities = match_joints(msg, joint_names, need_velocity)
+    stamp = stamp_ns(msg.header.stamp)
+    if stamp == 0:
+        raise JointMessageError('unstamped: header.stamp is zero')
+    return stamp, positions, velocities
+
+
+class Rejections:
+    """Counts rejected inputs by kind (the text before the first ':') and logs them, throttled.
+
+    Parameters
+    ----------
+    logger : rclpy logger
+    what : str
+        What is rejected, for the log line (e.g. ``'joint_states sample'``).
+    """
+
+    def __init__(self, logger, what):
+        self._logger, self._what = logger, what
+        self.counts = {}
+        self.last = ''
+
+    def add(self, reason, count=True):
+        """Record ``reason``; ``count=False`` only logs and remembers it (counted elsewhere)."""
+        if count:
+            kind = reason.split(':')[0]
+            self.counts[kind] = self.counts.get(kind, 0) + 1
+        self.last = reason
+        self._logger.warning(f'{self._what} rejected: {reason}', throttle_duration_sec=2.0)
+
+
 # --- parameters ----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Param:

@@ -20,8 +20,9 @@ from std_srvs.srv import Trigger
 
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            MEASURED_POSE_QOS, PATH_QOS, POSE_QOS, JointMessageError, Param,
-                                           ValidatedParameters, build_model, diagnostic_status, finite_list,
-                                           match_joints, number, number_list, positive, run, stamp_ns)
+                                           Rejections, ValidatedParameters, build_model, diagnostic_status,
+                                           finite_list, joint_sample, number, number_list, positive, run,
+                                           stamp_ns)
 
 INTERNAL_NAMES = ('rho', 'p',
                   'zeta_x', 'zeta_y', 'zeta_theta',
@@ -111,8 +112,7 @@ class Estimator(Node):
         self._pending_measured = deque(maxlen=PENDING_MEASUREMENTS)
         self._history = deque(maxlen=HISTORY)  # (t, x, y, theta) of integrated samples
         self._path = deque(maxlen=self.params['path_length'])
-        self._rejected = {}                    # reason -> count, for messages the core never saw
-        self._last_rejection = ''
+        self._rejections = Rejections(self.get_logger(), 'joint_states sample')
         self._accepted_since_report = 0
         self._last_report_ns = self.get_clock().now().nanoseconds
         self._apply(self.params.values)
@@ -168,28 +168,17 @@ class Estimator(Node):
         return response
 
     # --- input -----------------------------------------------------------------------------------
-    def _reject(self, reason):
-        kind = reason.split(':')[0]
-        self._rejected[kind] = self._rejected.get(kind, 0) + 1
-        self._last_rejection = reason
-        self.get_logger().warning(f'joint_states sample rejected: {reason}', throttle_duration_sec=2.0)
-
     def _on_joint_states(self, msg):
         try:
-            r, rdot = match_joints(msg, self.params['joint_names'], need_velocity=True)
+            stamp, r, rdot = joint_sample(msg, self.params['joint_names'])
         except JointMessageError as error:
-            self._reject(str(error))
-            return
-        stamp = stamp_ns(msg.header.stamp)
-        if stamp == 0:
-            self._reject('unstamped: header.stamp is zero')
+            self._rejections.add(str(error))
             return
         if self._epoch_ns is None:
             self._start(stamp)
         reason = self._core.push((stamp - self._epoch_ns) * 1e-9, r, rdot)
         if reason:
-            self._last_rejection = reason
-            self.get_logger().warning(f'joint_states sample rejected: {reason}', throttle_duration_sec=2.0)
+            self._rejections.add(reason, count=False)          # the core counts its own
             return
         self._accepted_since_report += 1
         self._since_publish += 1
@@ -284,17 +273,17 @@ class Estimator(Node):
         self._accepted_since_report, self._last_report_ns = 0, now
         counters = dict(self._core.counters)
         values = {'input_rate_hz': f'{rate:.1f}', **{f'core_{k}': v for k, v in counters.items()},
-                  **{f'rejected_message: {k}': v for k, v in self._rejected.items()},
-                  'last_rejection': self._last_rejection, **self._errors.summary()}
+                  **{f'rejected_message: {k}': v for k, v in self._rejections.counts.items()},
+                  'last_rejection': self._rejections.last, **self._errors.summary()}
         level, message = DiagnosticStatus.OK, 'running' if self._epoch_ns is not None else 'waiting for joint_states'
         if self._epoch_ns is not None:
             margin = float(self._core.state.margin)
             values['singular_margin'] = f'{margin:.4g}'
             if margin < self.params['limits.singular_margin']:
                 level, message = DiagnosticStatus.WARN, f'near the singular set (margin {margin:.3g})'
-        if self._last_rejection and level == DiagnosticStatus.OK:
-            level, message = DiagnosticStatus.WARN, f'rejected samples; last: {self._last_rejection}'
-            self._last_rejection = ''
+        if self._rejections.last and level == DiagnosticStatus.OK:
+            level, message = DiagnosticStatus.WARN, f'rejected samples; last: {self._rejections.last}'
+            self._rejections.last = ''
         array = DiagnosticArray(status=[diagnostic_status(f'{self.get_name()}: prediction', level, message,
                                                           values)])
         array.header.stamp = self.get_clock().now().to_msg()

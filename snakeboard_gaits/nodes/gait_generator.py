@@ -13,7 +13,7 @@ from std_srvs.srv import Trigger
 
 from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, JointLimits, PreparedGait, SetpointScheduler
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
-                                           SETPOINT_QOS, JointMessageError, Param, ValidatedParameters,
+                                           SETPOINT_QOS, JointMessageError, Param, Rejections, ValidatedParameters,
                                            build_model, diagnostic_status, finite_list, match_joints,
                                            non_negative, number, number_list, positive, run)
 
@@ -89,7 +89,7 @@ class GaitGenerator(Node):
         self._scheduler = None
         self._measured = None
         self._published = 0
-        self._rejected_joint_states = 0
+        self._rejections = Rejections(self.get_logger(), 'joint_states')
         self._last_event = 'idle'
         self._rate_timer = None
         self._epoch_ns = self.get_clock().now().nanoseconds
@@ -188,8 +188,7 @@ class GaitGenerator(Node):
         try:
             self._measured, _ = match_joints(msg, self.params['joint_names'], need_velocity=False)
         except JointMessageError as error:
-            self._rejected_joint_states += 1
-            self.get_logger().warning(f'joint_states rejected: {error}', throttle_duration_sec=5.0)
+            self._rejections.add(str(error))
 
     def _tick(self):
         now_ns = self.get_clock().now().nanoseconds
@@ -213,7 +212,7 @@ class GaitGenerator(Node):
             'cycles': self.params['cycles'] or 'until stopped',
             'gait_start_ns': self._stamp_ns(gait_start) if gait_start is not None else '',
             'published': self._published,
-            'rejected_joint_states': self._rejected_joint_states,
+            'rejected_joint_states': sum(self._rejections.counts.values()),
             'last_event': self._last_event,
         }
         level = DiagnosticStatus.WARN if 'refused' in self._last_event else DiagnosticStatus.OK

@@ -1,0 +1,53 @@
+"""Shared node helpers: joints matched by name, every malformed JointState refused with its kind."""
+import math
+
+import pytest
+from sensor_msgs.msg import JointState
+
+from snakeboard_gaits.nodes.common import (JointMessageError, finite_list, joint_name_list, joint_sample,
+                                           match_joints, number, one_of)
+
+NAMES = ['front_joint', 'rear_joint']
+
+
+def test_names_in_any_order_with_extra_joints_are_matched_by_name():
+    msg = JointState(name=['wheel', 'rear_joint', 'front_joint'], position=[5.0, 2.0, 1.0],
+                     velocity=[0.0, -2.0, -1.0])
+    assert match_joints(msg, NAMES) == ([1.0, 2.0], [-1.0, -2.0])
+    assert match_joints(JointState(name=NAMES, position=[1.0, 2.0]), NAMES, need_velocity=False) == \
+        ([1.0, 2.0], None)
+
+
+@pytest.mark.parametrize('msg, kind', [
+    (JointState(name=['front_joint'], position=[1.0], velocity=[1.0]), 'missing joints'),
+    (JointState(name=['a', 'b'], position=[1.0, 2.0], velocity=[1.0, 2.0]), 'missing joints'),
+    (JointState(name=NAMES + ['front_joint'], position=[1.0] * 3, velocity=[1.0] * 3), 'duplicated names'),
+    (JointState(name=NAMES, position=[1.0], velocity=[1.0, 2.0]), 'length mismatch'),
+    (JointState(name=NAMES, position=[1.0, 2.0], velocity=[1.0]), 'length mismatch'),
+    (JointState(name=NAMES, position=[1.0, 2.0]), 'no velocities'),
+    (JointState(name=NAMES, position=[math.nan, 2.0], velocity=[1.0, 2.0]), 'non-finite'),
+    (JointState(name=NAMES, position=[1.0, 2.0], velocity=[1.0, math.inf]), 'non-finite'),
+])
+def test_malformed_messages_are_refused_with_their_kind(msg, kind):
+    msg.header.stamp.sec = 1
+    with pytest.raises(JointMessageError) as error:
+        joint_sample(msg, NAMES)
+    assert str(error.value).split(':')[0] == kind
+
+
+def test_unstamped_sample_is_refused_and_stamp_is_exact():
+    msg = JointState(name=NAMES, position=[1.0, 2.0], velocity=[0.0, 0.0])
+    with pytest.raises(JointMessageError, match='unstamped'):
+        joint_sample(msg, NAMES)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 1_700_000_000, 123_456_789
+    assert joint_sample(msg, NAMES)[0] == 1_700_000_000_123_456_789
+
+
+def test_parameter_checks():
+    assert number(3) == 3.0 and isinstance(number(3), float)
+    for bad in (True, '1.0', None):
+        with pytest.raises(TypeError):
+            number(bad)
+    assert one_of('vis', 'os')('os') is None and 'vis' in one_of('vis', 'os')('tricycle')
+    assert finite_list(2)([0.0, 1.0]) is None and finite_list(2)([0.0, math.nan]) and finite_list(2)([0.0])
+    assert joint_name_list(NAMES) is None and joint_name_list(['a', 'a']) and joint_name_list(['a', ''])
