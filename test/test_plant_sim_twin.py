@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from snakeboard_gaits.gaits.base import SinusoidGait
-from snakeboard_gaits.plant import RejectedSample, Twin, hermite, vis_plant
+from snakeboard_gaits.plant import HermiteSegment, RejectedSample, Twin, vis_plant
 
 ROBOT = dict(m=1.0, j=0.04, R=0.2, H=0.1, m0=1.0, j0=0.01)
 GAIT = SinusoidGait([[0.5, -0.2, 0.1], [0.3, 0.25, -0.15]], [[0.1, 0.3, 0.0], [-0.4, 0.0, 0.2]],
@@ -36,8 +36,9 @@ def test_hermite_interpolates_positions_and_velocities_exactly_for_cubics():
     duration = 0.37
     r0, v0, _ = cubic(0.0)
     r1, v1, _ = cubic(duration)
+    segment = HermiteSegment(duration, r0, v0, r1, v1)
     for t in np.linspace(0.0, duration, 7):
-        for got, expected in zip(hermite(t, duration, r0, v0, r1, v1), cubic(t)):
+        for got, expected in zip(segment(t), cubic(t)):
             np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
 
 
@@ -61,7 +62,7 @@ def test_frames_equal_the_offline_simulation_of_the_interpolated_joints():
     for k in range(len(sample_times) - 1):
         duration = stamps_abs[k + 1] - stamps_abs[k]
         (ra, va, _), (rb, vb, _) = GAIT.evaluate(sample_times[k]), GAIT.evaluate(sample_times[k + 1])
-        run = plant.integrate(lambda s: hermite(s, duration, ra, va, rb, vb), (0.0, duration), pose,
+        run = plant.integrate(HermiteSegment(duration, ra, va, rb, vb), (0.0, duration), pose,
                               velocity, rtol=1e-11, atol=1e-13, dense_output=True)
         inside = [f.stamp - stamps_abs[k] for f in frames[len(expected):]
                   if f.stamp - stamps_abs[k] <= duration + 1e-6]

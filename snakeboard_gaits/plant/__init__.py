@@ -6,7 +6,7 @@ produces motion-capture frames.
 """
 from snakeboard_gaits.plant.full_dynamics import (FullModel, FullSimulation, SingularConstraintError,
                                                   make_plant, os_plant, vis_plant)
-from snakeboard_gaits.plant.twin import MocapFrame, RejectedSample, Twin, hermite
+from snakeboard_gaits.plant.twin import HermiteSegment, MocapFrame, RejectedSample, Twin
 
-__all__ = ['FullModel', 'FullSimulation', 'MocapFrame', 'RejectedSample', 'SingularConstraintError',
-           'Twin', 'hermite', 'make_plant', 'os_plant', 'vis_plant']
+__all__ = ['FullModel', 'FullSimulation', 'HermiteSegment', 'MocapFrame', 'RejectedSample',
+           'SingularConstraintError', 'Twin', 'make_plant', 'os_plant', 'vis_plant']

@@ -12,6 +12,7 @@ GLOBAL frame and by Newton-Euler on each part,
 constraints give the base acceleration and the multipliers; the last two rows give the joint torques.
 Nothing here uses the reduction in :mod:`snakeboard_gaits.mechanics`: it is the independent check.
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,39 +124,41 @@ class FullModel:
         self.masses = tuple(masses)
         self.rotors = tuple(rotors)
         self.wheels = tuple(wheels)
-        # Every point that moves (masses first, then wheels) as arrays: b = offset + arm (cos, sin).
-        points = [part.point for part in self.masses] + [wheel.point for wheel in self.wheels]
-        self._offset = np.array([point.offset for point in points], dtype=float)
-        self._arm = np.array([point.sign * point.length for point in points], dtype=float)
-        self._joint = np.array([point.joint for point in points])
-        self._mass = np.array([part.mass for part in self.masses], dtype=float)
-        self._wheel_coeffs = np.array([wheel.coeffs for wheel in self.wheels], dtype=float)
+        # Plain floats for the hot path (an ODE right-hand side): small numpy arrays cost more in
+        # call overhead than the arithmetic. b = offset + arm (cos phi, sin phi), arm = sign length.
+        self._mass_points = [(part.mass, *self._point_data(part.point)) for part in self.masses]
+        self._wheel_points = [(*self._point_data(wheel.point), *map(float, wheel.coeffs))
+                              for wheel in self.wheels]
         self._rotor_mass = np.zeros((5, 5))
         for rotor in self.rotors:
             row = np.concatenate(([0.0, 0.0, 1.0], np.asarray(rotor.coeffs, dtype=float)))
             self._rotor_mass += rotor.inertia * np.outer(row, row)
 
-    def _point_terms(self, q, qdot):
-        """Global Jacobians (P, 2, 5) of all points and their velocity-product accelerations (P, 2)."""
-        cth, sth = np.cos(q[2]), np.sin(q[2])
-        rot_t = np.array([[cth, sth], [-sth, cth]])
-        phi, phidot = q[3 + self._joint], qdot[3 + self._joint]
-        count = len(phi)
-        arm = np.empty((count, 2))
-        arm[:, 0], arm[:, 1] = self._arm * np.cos(phi), self._arm * np.sin(phi)
-        gb = (self._offset + arm) @ rot_t
-        garm = arm @ rot_t
-        # Rotating by +90 degrees: perp(x, y) = (-y, x); d b / d phi_joint = perp(arm).
-        jac = np.zeros((count, 2, 5))
-        jac[:, 0, 0] = jac[:, 1, 1] = 1.0
-        jac[:, 0, 2], jac[:, 1, 2] = -gb[:, 1], gb[:, 0]
-        jac[np.arange(count), 0, 3 + self._joint] = -garm[:, 1]
-        jac[np.arange(count), 1, 3 + self._joint] = garm[:, 0]
-        # d2/dt2 (R(theta) b(phi)) without the qddot terms: centripetal, Coriolis (2 thetadot
-        # phidot perp(perp(arm)) = -2 thetadot phidot arm) and link curvature (-phidot^2 arm).
-        thetadot = qdot[2]
-        bias = -thetadot**2 * gb - (2.0 * thetadot * phidot + phidot**2)[:, None] * garm
-        return jac, bias
+    @staticmethod
+    def _point_data(point):
+        return (float(point.offset[0]), float(point.offset[1]), 3 + point.joint,
+                float(point.sign * point.length))
+
+    @staticmethod
+    def _point_terms(point, cth, sth, q, qdot):
+        """Jacobian rows and velocity-product acceleration of one point, in the global frame.
+
+        Returns ``(k, row_x, row_y, acc_x, acc_y)``: ``row_x``, ``row_y`` are the Jacobian entries
+        for (x, y, theta, phi_joint) (index ``k`` for phi_joint), ``acc`` = d2/dt2 (R(theta) b(phi))
+        without the qddot terms.
+        """
+        ox, oy, k, arm = point
+        phi = q[k]
+        ax, ay = arm * math.cos(phi), arm * math.sin(phi)
+        gax, gay = cth * ax - sth * ay, sth * ax + cth * ay          # R(theta) arm
+        gbx, gby = cth * ox - sth * oy + gax, sth * ox + cth * oy + gay
+        # d b / d phi = perp(arm) with perp(x, y) = (-y, x); centripetal, Coriolis
+        # (2 thetadot phidot perp(perp(arm)) = -2 thetadot phidot arm), curvature (-phidot^2 arm).
+        thetadot, phidot = qdot[2], qdot[k]
+        spin = 2.0 * thetadot * phidot + phidot * phidot
+        acc_x = -thetadot * thetadot * gbx - spin * gax
+        acc_y = -thetadot * thetadot * gby - spin * gay
+        return k, (1.0, 0.0, -gby, -gay), (0.0, 1.0, gbx, gax), acc_x, acc_y
 
     def terms(self, q, qdot):
         """Return ``M (5, 5), C (5,), W (2, 5), Wdot qdot (2,)`` at the state (q, qdot).
@@ -165,23 +168,33 @@ class FullModel:
         q, qdot : array_like, shape (5,)
             Configuration (x, y, theta, phi1, phi2) and its rate.
         """
-        q = np.asarray(q, dtype=float)
-        qdot = np.asarray(qdot, dtype=float)
-        jac, acc = self._point_terms(q, qdot)
-        n = len(self._mass)
-        mass = self._rotor_mass + np.einsum('p,pki,pkj->ij', self._mass, jac[:n], jac[:n])
-        bias = np.einsum('p,pki,pk->i', self._mass, jac[:n], acc[:n])
-        alpha = q[2] + self._wheel_coeffs @ q[3:]
-        alphadot = qdot[2] + self._wheel_coeffs @ qdot[3:]
-        cos_a, sin_a = np.cos(alpha), np.sin(alpha)
-        wheel_jac, wheel_acc = jac[n:], acc[n:]
-        # Normal (-sin a, cos a) to the rolling direction (cos a, sin a): no side slip.
-        constraint = -sin_a[:, None] * wheel_jac[:, 0] + cos_a[:, None] * wheel_jac[:, 1]
-        # d/dt (normal . v) = normal . a + normal_dot . v, normal_dot = -alpha_dot * along.
-        velocity = wheel_jac @ qdot
-        constraint_bias = (-sin_a * wheel_acc[:, 0] + cos_a * wheel_acc[:, 1]
-                           - alphadot * (cos_a * velocity[:, 0] + sin_a * velocity[:, 1]))
-        return mass, bias, constraint, constraint_bias
+        q = [float(v) for v in q]
+        qdot = [float(v) for v in qdot]
+        cth, sth = math.cos(q[2]), math.sin(q[2])
+        mass = self._rotor_mass.tolist()
+        bias = [0.0] * 5
+        for m, *point in self._mass_points:
+            k, row_x, row_y, acc_x, acc_y = self._point_terms(point, cth, sth, q, qdot)
+            columns = (0, 1, 2, k)
+            for a, ia in enumerate(columns):
+                bias[ia] += m * (row_x[a] * acc_x + row_y[a] * acc_y)
+                for b, ib in enumerate(columns):
+                    mass[ia][ib] += m * (row_x[a] * row_x[b] + row_y[a] * row_y[b])
+        constraint = [[0.0] * 5, [0.0] * 5]
+        constraint_bias = [0.0, 0.0]
+        for i, (*point, c1, c2) in enumerate(self._wheel_points):
+            k, row_x, row_y, acc_x, acc_y = self._point_terms(point, cth, sth, q, qdot)
+            alpha = q[2] + c1 * q[3] + c2 * q[4]
+            alphadot = qdot[2] + c1 * qdot[3] + c2 * qdot[4]
+            ca, sa = math.cos(alpha), math.sin(alpha)
+            # Normal (-sin a, cos a) to the rolling direction (cos a, sin a): no side slip.
+            for a, ia in enumerate((0, 1, 2, k)):
+                constraint[i][ia] = -sa * row_x[a] + ca * row_y[a]
+            vx = qdot[0] + row_x[2] * qdot[2] + row_x[3] * qdot[k]
+            vy = qdot[1] + row_y[2] * qdot[2] + row_y[3] * qdot[k]
+            # d/dt (normal . v) = normal . a + normal_dot . v, normal_dot = -alpha_dot * along.
+            constraint_bias[i] = -sa * acc_x + ca * acc_y - alphadot * (ca * vx + sa * vy)
+        return np.array(mass), np.array(bias), np.array(constraint), np.array(constraint_bias)
 
     def kinetic_energy(self, q, qdot):
         """Return the kinetic energy 1/2 qdot^T M(q) qdot [J]."""
@@ -260,7 +273,7 @@ class FullModel:
         return np.linalg.solve(system, rhs)
 
     def integrate(self, drive, t_span, pose, base_velocity, t_eval=None, rtol=1e-11, atol=1e-12,
-                  dense_output=False):
+                  dense_output=False, first_step=None):
         """Integrate the base for prescribed joints ``drive(t) -> (r, rdot, rddot)``.
 
         Parameters
@@ -271,7 +284,7 @@ class FullModel:
         t_span : (float, float)
         pose, base_velocity : array_like, shape (3,)
             Global base state at ``t_span[0]``.
-        t_eval, rtol, atol, dense_output
+        t_eval, rtol, atol, dense_output, first_step
             Passed to :func:`scipy.integrate.solve_ivp` (method DOP853).
 
         Returns
@@ -280,13 +293,12 @@ class FullModel:
         """
         def rhs(t, state):
             r, rdot, rddot = drive(t)
-            q = np.concatenate((state[:3], r))
-            qdot = np.concatenate((state[3:], rdot))
-            return np.concatenate((state[3:], self.base_acceleration(q, qdot, rddot)[0]))
+            acceleration = self._solve((*state[:3], *r), (*state[3:], *rdot), rddot)[0]
+            return np.concatenate((state[3:], acceleration))
 
         state0 = np.concatenate((np.asarray(pose, float), np.asarray(base_velocity, float)))
         solution = solve_ivp(rhs, t_span, state0, method='DOP853', t_eval=t_eval, rtol=rtol,
-                             atol=atol, dense_output=dense_output)
+                             atol=atol, dense_output=dense_output, first_step=first_step)
         if not solution.success:
             raise RuntimeError(f'full dynamics integration failed: {solution.message}')
         return solution

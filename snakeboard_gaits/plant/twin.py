@@ -46,31 +46,24 @@ class MocapFrame:
     true_pose: np.ndarray
 
 
-def hermite(t, duration, r0, v0, r1, v1):
-    """Cubic Hermite curve on [0, duration] through (r0, v0) and (r1, v1).
+class HermiteSegment:
+    """Cubic Hermite curve on [0, duration] through (r0, v0) at 0 and (r1, v1) at ``duration``.
 
-    Parameters
-    ----------
-    t : float
-        Time since the first sample [s].
-    duration : float
-        Time between the samples [s], positive.
-    r0, v0, r1, v1 : array_like
-        Positions and velocities at both ends.
-
-    Returns
-    -------
-    (r, rdot, rddot) at ``t``.
+    Calling it with a time t [s] since the first sample returns ``(r, rdot, rddot)``: the drive of
+    :meth:`~snakeboard_gaits.plant.full_dynamics.FullModel.integrate`.
     """
-    s = t / duration
-    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
-    e00, e10, e01, e11 = 12 * s - 6, 6 * s - 4, -12 * s + 6, 6 * s - 2
-    dv0, dv1 = duration * v0, duration * v1
-    r = h00 * r0 + h10 * dv0 + h01 * r1 + h11 * dv1
-    rdot = (d00 * r0 + d10 * dv0 + d01 * r1 + d11 * dv1) / duration
-    rddot = (e00 * r0 + e10 * dv0 + e01 * r1 + e11 * dv1) / duration**2
-    return r, rdot, rddot
+
+    def __init__(self, duration, r0, v0, r1, v1):
+        r0, v0, r1, v1 = (np.asarray(v, dtype=float) for v in (r0, v0, r1, v1))
+        slope = (r1 - r0) / duration
+        # r(t) = r0 + v0 t + c2 t^2 + c3 t^3 (power form: one Horner pass per evaluation).
+        self._c = (r0, v0, (3.0 * slope - 2.0 * v0 - v1) / duration,
+                   (v0 + v1 - 2.0 * slope) / duration**2)
+
+    def __call__(self, t):
+        c0, c1, c2, c3 = self._c
+        return (c0 + t * (c1 + t * (c2 + t * c3)), c1 + t * (2.0 * c2 + 3.0 * t * c3),
+                2.0 * c2 + 6.0 * t * c3)
 
 
 def _finite(name, value, positive=False):
@@ -188,8 +181,9 @@ class Twin:
         t_eval = local if local and local[-1] == duration else local + [duration]
         try:
             solution = self.plant.integrate(
-                lambda s: hermite(s, duration, r_last, rdot_last, r, rdot), (0.0, duration),
-                self._pose, self._velocity, t_eval=t_eval, rtol=self.rtol, atol=self.atol)
+                HermiteSegment(duration, r_last, rdot_last, r, rdot), (0.0, duration),
+                self._pose, self._velocity, t_eval=t_eval, rtol=self.rtol, atol=self.atol,
+                first_step=duration)    # one sample period is short: skip the step-size probe
         except SingularConstraintError as error:
             raise RejectedSample(f'joint motion to t = {t!r} s crosses a singular configuration: '
                                  f'{error}') from error

@@ -1,0 +1,174 @@
+"""The digital twin node: the board's full dynamics driven by `joint_states`, seen by motion capture.
+
+A thin shell around :class:`snakeboard_gaits.plant.Twin`. Each `joint_states` sample (time = its
+stamp) advances the full Euler-Lagrange model of the VIS with the `twin.*` parameters; frames on the
+`twin.mocap.rate` grid are published on `measured_pose` (geometry_msgs/PoseStamped in `twin.frame_id`)
+once the node's clock has passed their capture stamp plus `twin.mocap.latency`, stamped with the
+capture time, with seeded Gaussian noise. ``~/reset`` restarts the twin at the identity pose, at
+rest, with the first sample stamped after the reset.
+"""
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JointMessageError,
+                                           Param, ValidatedParameters, diagnostic_status,
+                                           match_joints, non_negative, number, positive, run,
+                                           stamp_ns)
+from snakeboard_gaits.nodes.estimator import yaw_to_quaternion
+from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
+
+# The twin integrates every joint sample (a lost one is a coarser interpolation, many a restart) and
+# frames are released in bursts when the twin catches up: queues of about a second at the usual rates.
+TWIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+TWIN_PARAMETERS = [
+    Param('twin.m', 1.0, 'Twin: outer-link distal mass [kg]', positive, number),
+    Param('twin.j', 0.04, 'Twin: outer-link inertia [kg m^2]', non_negative, number),
+    Param('twin.R', 0.2, 'Twin: outer-link length, wheel axle to joint [m]', positive, number),
+    Param('twin.H', 0.1, 'Twin: half length of the centre link [m]', positive, number),
+    Param('twin.m0', 1.0, 'Twin: centre-link mass [kg]', non_negative, number),
+    Param('twin.j0', 0.01, 'Twin: centre-link inertia about its middle [kg m^2]', non_negative, number),
+    Param('twin.max_gap', 0.1, 'Longest gap between joint samples bridged by interpolation [s]; after '
+          'a longer one the twin restarts from rest', positive, number),
+    Param('twin.frame_id', 'odom', 'Frame of measured_pose (REP 105)'),
+    Param('twin.mocap.rate', 120.0, 'Motion-capture frames per second', positive, number),
+    Param('twin.mocap.latency', 0.005, 'Capture to publication [s]', non_negative, number),
+    Param('twin.mocap.position_noise', 0.0005, 'Noise standard deviation on x and y [m]',
+          non_negative, number),
+    Param('twin.mocap.angle_noise', 0.002, 'Noise standard deviation on theta [rad]', non_negative,
+          number),
+    Param('twin.mocap.seed', 0, 'Seed of the noise generator',
+          lambda value: None if value >= 0 else f'must be >= 0, got {value}', int),
+]
+PHYSICS = ('m', 'j', 'R', 'H', 'm0', 'j0')
+
+
+def make_twin(values):
+    """Build the :class:`Twin` the validated parameter values describe (ValueError if impossible)."""
+    plant = vis_plant(**{name: values[f'twin.{name}'] for name in PHYSICS})
+    return Twin(plant, rate=values['twin.mocap.rate'], latency=values['twin.mocap.latency'],
+                position_noise=values['twin.mocap.position_noise'],
+                angle_noise=values['twin.mocap.angle_noise'], seed=values['twin.mocap.seed'],
+                max_gap=values['twin.max_gap'])
+
+
+class PlantSim(Node):
+    """Digital twin: full dynamics from `joint_states`, motion-capture poses on `measured_pose`.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``, ``context``).
+    """
+
+    PARAMETERS = [p for p in COMMON_PARAMETERS if p.name == 'joint_names'] + TWIN_PARAMETERS
+
+    def __init__(self, node_name='plant_sim', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._twin = None
+        self.params = ValidatedParameters(self, self.PARAMETERS, self._apply)
+        self._apply(self.params.values)
+        self._rejected = {}                 # kind of rejection -> count
+        self._last_rejection = ''
+        self.frames_published = 0
+        self._pose_pub = self.create_publisher(PoseStamped, 'measured_pose', TWIN_QOS)
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, TWIN_QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._frame_timer = self.create_timer(1.0 / self.params['twin.mocap.rate'], self._publish_frames)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    def _apply(self, values):
+        """A new twin for new values: physics or mocap changed, the motion starts over.
+
+        Samples stamped before a restart belong to the old motion and are refused as stale.
+        """
+        twin = make_twin(values)
+        self._reset_ns = None if self._twin is None else self.get_clock().now().nanoseconds
+        self._twin = twin
+        self._epoch_ns = None               # stamp of the first sample: the twin's time origin
+        if getattr(self, '_frame_timer', None) is not None:
+            self._frame_timer.timer_period_ns = int(1e9 / values['twin.mocap.rate'])
+
+    def _on_reset(self, request, response):
+        self._apply(self.params.values)
+        response.success, response.message = True, 'twin restarts at the identity pose, at rest'
+        self.get_logger().info(response.message)
+        return response
+
+    def _reject(self, reason):
+        kind = reason.split(':')[0]
+        self._rejected[kind] = self._rejected.get(kind, 0) + 1
+        self._last_rejection = reason
+        self.get_logger().warning(f'joint_states sample rejected: {reason}', throttle_duration_sec=2.0)
+
+    def _on_joint_states(self, msg):
+        try:
+            r, rdot = match_joints(msg, self.params['joint_names'], need_velocity=True)
+        except JointMessageError as error:
+            self._reject(str(error))
+            return
+        stamp = stamp_ns(msg.header.stamp)
+        if stamp == 0:
+            self._reject('unstamped: header.stamp is zero')
+            return
+        if self._reset_ns is not None and stamp < self._reset_ns:
+            self._reject('stale: stamped before the last restart of the twin')
+            return
+        epoch = stamp if self._epoch_ns is None else self._epoch_ns
+        try:
+            outcome = self._twin.add_joint_sample((stamp - epoch) * 1e-9, r, rdot)
+        except RejectedSample as error:
+            self._reject(f'refused: {error}')
+            return
+        self._epoch_ns = epoch
+        if outcome == 'restarted':
+            self.get_logger().warning('gap in joint_states: the twin restarts from rest there',
+                                      throttle_duration_sec=2.0)
+
+    def _publish_frames(self):
+        if self._epoch_ns is None:
+            return
+        now = (self.get_clock().now().nanoseconds - self._epoch_ns) * 1e-9
+        for frame in self._twin.pop_frames(now):
+            msg = PoseStamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
+                self._epoch_ns + int(round(frame.stamp * 1e9)), 1_000_000_000)
+            msg.header.frame_id = self.params['twin.frame_id']
+            x, y, theta = (float(v) for v in frame.pose)
+            msg.pose.position.x, msg.pose.position.y = x, y
+            yaw_to_quaternion(theta, msg.pose.orientation)
+            self._pose_pub.publish(msg)
+            self.frames_published += 1
+
+    def _publish_diagnostics(self):
+        twin = self._twin
+        values = {'frames_published': self.frames_published, 'restarts': twin.restarts,
+                  'frames_dropped_in_gaps': twin.frames_dropped, 'last_rejection': self._last_rejection,
+                  **{f'rejected: {k}': v for k, v in self._rejected.items()}}
+        started = self._epoch_ns is not None
+        level, message = DiagnosticStatus.OK, 'running' if started else 'waiting for joint_states'
+        if self._last_rejection:
+            level, message = DiagnosticStatus.WARN, f'rejected samples; last: {self._last_rejection}'
+            self._last_rejection = ''
+        array = DiagnosticArray(status=[diagnostic_status(f'{self.get_name()}: twin', level, message,
+                                                          values)])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(array)
+
+    def close(self):
+        """Nothing to release: the twin commands nothing."""
+
+
+def main(args=None):
+    """Console entry point: ``plant_sim [--ros-args ...]``."""
+    return run(PlantSim, args)
+
+
+if __name__ == '__main__':
+    main()
