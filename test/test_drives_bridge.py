@@ -189,6 +189,15 @@ def test_stale_feedback_faults_and_stops_both(rig):
     assert report['rear_joint'].feedback_age > 0.05
 
 
+def test_lost_drive_heartbeat_faults(rig):
+    """front_joint stops its heartbeat (PDOs continue): fault within 3 heartbeat periods (100 ms
+    each) + 1 control period after the last heartbeat, i.e. <= 61 periods."""
+    rig.sims.inject('drop_heartbeats', 'front_joint')
+    snaps = rig.run(80, stream([0.2, 0.2]))
+    k = first_index(snaps, lambda s: s.state is State.FAULT)
+    assert k <= 61 and 'front_joint' in snaps[k].reason and 'heartbeat stale' in snaps[k].reason
+
+
 def test_drive_error_stops_both(rig):
     """EMCY (CiA 402) or axis error (ODrive) in front_joint: fault within 2 periods (+ one ODrive
     heartbeat period, 20 periods, for the error to be reported), both stopped within 30 more."""

@@ -7,7 +7,8 @@ Layers, in the order a setpoint meets them:
    never sees a step;
 3. command timeout: no fresh setpoint for ``hold_after`` -> hold (decelerate to the stopping point);
    for ``disable_after`` -> disable both drives (until ``recover``);
-4. per-drive feedback staleness (> ``feedback_timeout``), an EMCY / axis error, a drive leaving its
+4. per-drive feedback staleness (> ``feedback_timeout``), a lost drive heartbeat (3 of its periods),
+   an EMCY / axis error, a drive leaving its
    enabled state, or a bus error (error frame, send or receive failure, the receive thread dying)
    -> fault: both drives quick stop in the same control period; bus errors also reopen the bus, at
    most once per ``reopen_interval``;
@@ -408,11 +409,14 @@ class BridgeCore:
             return
         grace_over = self._configured_at is not None and now - self._configured_at > self.config.answer_timeout
         for drive in self.drives:
-            if drive.feedback is not None or grace_over:
-                age = math.inf if drive.feedback is None else now - drive.feedback.stamp
-                if age > self.config.feedback_timeout:
-                    self._fault(f'{drive.joint} (node {drive.node_id}): feedback stale for '
-                                f'{age * 1e3:.0f} ms (limit {self.config.feedback_timeout * 1e3:.0f} ms)')
+            for what, stamp, limit in (
+                    ('feedback', None if drive.feedback is None else drive.feedback.stamp,
+                     self.config.feedback_timeout),
+                    ('heartbeat', drive.heartbeat_stamp, self.config.heartbeat_loss)):
+                age = math.inf if stamp is None else now - stamp
+                if (stamp is not None or grace_over) and age > limit:
+                    self._fault(f'{drive.joint} (node {drive.node_id}): {what} stale for '
+                                f'{age * 1e3:.0f} ms (limit {limit * 1e3:.0f} ms)')
                     return
             status = drive.status()
             if status.fault and self.state is not State.RECOVERING:

@@ -368,7 +368,9 @@ class Cia402Drive(Drive):
             emcy = decode_emcy(msg.data)
             if emcy.code != 0:
                 self.latch_fault(emcy.description, emcy.code)
-        elif cob != HEARTBEAT_BASE + self.node_id:
+        elif cob == HEARTBEAT_BASE + self.node_id:
+            self.heartbeat_stamp = now
+        else:
             return False
         self.seen = True
         return True

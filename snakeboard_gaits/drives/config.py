@@ -52,6 +52,10 @@ DEFAULTS = {
     'motor_sim.inertia': 2.0e-5,
 }
 
+# A drive whose heartbeat is missing for this many of its periods is lost (CiA 301 heartbeat consumer).
+HEARTBEATS_LOST = 3
+DRIVE_HEARTBEAT = {'cia402': 'drive_heartbeat_period', 'odrive': 'heartbeat_period'}
+
 # Order of can.odrive.endpoint_ids (an id of 0 means: not written over CAN, set with odrivetool).
 ODRIVE_ENDPOINT_NAMES = ('watchdog_timeout', 'enable_watchdog', 'heartbeat_msg_rate_ms',
                          'encoder_msg_rate_ms', 'iq_msg_rate_ms')
@@ -98,6 +102,7 @@ class BridgeConfig:
     hold_after: float
     disable_after: float
     feedback_timeout: float
+    heartbeat_loss: float
     answer_timeout: float
     enable_timeout: float
     reopen_interval: float
@@ -134,7 +139,8 @@ class BridgeConfig:
                      'can.reopen_interval', 'can.heartbeat_period', 'can.drive_heartbeat_timeout',
                      'limits.position', 'limits.velocity', 'limits.acceleration',
                      'can.command_hold_periods', 'can.command_disable_periods',
-                     'can.feedback_timeout_periods'):
+                     'can.feedback_timeout_periods', 'can.cia402.drive_heartbeat_period',
+                     'can.odrive.heartbeat_period'):
             _positive(name, p[name])
         if p['can.command_disable_periods'] <= p['can.command_hold_periods']:
             raise ValueError('parameter can.command_disable_periods must exceed can.command_hold_periods')
@@ -156,6 +162,7 @@ class BridgeConfig:
                    hold_after=p['can.command_hold_periods'] * period,
                    disable_after=p['can.command_disable_periods'] * period,
                    feedback_timeout=p['can.feedback_timeout_periods'] * period,
+                   heartbeat_loss=HEARTBEATS_LOST * p[f'can.{p["can.protocol"]}.{DRIVE_HEARTBEAT[p["can.protocol"]]}'],
                    answer_timeout=float(p['can.answer_timeout']),
                    enable_timeout=float(p['can.enable_timeout']),
                    reopen_interval=float(p['can.reopen_interval']),

@@ -60,6 +60,7 @@ class Drive(ABC):
         self.fault_text = None
         self.error_code = 0
         self.confirmed = True   # a status report arrived since the last clear_fault()
+        self.heartbeat_stamp = None
 
     @abstractmethod
     def configure(self):

@@ -236,6 +236,7 @@ class ODriveDrive(Drive):
         if cmd == Cmd.HEARTBEAT:
             self.axis_error, self.axis_state = decode_heartbeat(msg.data)
             self.confirmed = True
+            self.heartbeat_stamp = now
             if self.axis_error:
                 self.latch_fault(f'axis error {describe_errors(self.axis_error)}', self.axis_error)
         elif cmd == Cmd.GET_ENCODER_ESTIMATES:
