@@ -54,7 +54,7 @@ def since(frames, start_ns):
     return [f for f in frames if f.header.stamp.sec * 10**9 + f.header.stamp.nanosec >= start_ns]
 
 
-def stream(harness, publisher, start_ns, count, insert=None):
+def stream(publisher, start_ns, count, insert=None):
     """Publish ``count`` samples at the real-time pace of their stamps; ``insert[k]`` goes before k."""
     start = time.monotonic()
     for k in range(count):
@@ -91,45 +91,47 @@ def check_frames(frames, start_ns, count):
     assert np.linalg.norm(measured[-1, :2]) > 1e-2
 
 
-def test_separate_process_publishes_mocap_frames_of_the_full_simulation(harness):
-    node = NodeProcess('plant_sim', parameters={**NOISE_FREE, 'twin.mocap.latency': 0.0})
-    try:
-        frames = harness.collect(PoseStamped, 'measured_pose', TWIN_QOS)
-        publisher = harness.node.create_publisher(JointState, 'joint_states', TWIN_QOS)
-        harness.wait_for_subscribers(publisher)
-        harness.wait_for_publishers('measured_pose')
-        prime(harness, publisher, frames)
-        start_ns = harness.node.get_clock().now().nanoseconds
-        count = int(GAIT.period * 1e9 / SAMPLE_NS) + 1
-        stream(harness, publisher, start_ns, count)
-        expected_count = int(np.floor((count - 1) * SAMPLE_NS * 1e-9 * 120 + 1e-6)) + 1
-        wait_until(lambda: len(since(frames, start_ns)) >= expected_count, timeout=20,
-                   what='all mocap frames')
-    finally:
-        code, output = node.stop()
-    assert code == 0, output
-    check_frames(since(frames, start_ns), start_ns, count)
-
-
-def test_bad_messages_are_refused_and_lose_nothing(harness):
-    overrides = [Parameter(k, value=v) for k, v in {**NOISE_FREE, 'twin.mocap.latency': 0.0}.items()]
-    twin = harness.add(PlantSim(context=harness.context, parameter_overrides=overrides))
+def run_stream(harness, count, insert=None):
+    """Connect to the twin, stream ``count`` samples, wait for every frame; returns them and t0."""
     frames = harness.collect(PoseStamped, 'measured_pose', TWIN_QOS)
     publisher = harness.node.create_publisher(JointState, 'joint_states', TWIN_QOS)
     harness.wait_for_subscribers(publisher)
     harness.wait_for_publishers('measured_pose')
     prime(harness, publisher, frames)
     start_ns = harness.node.get_clock().now().nanoseconds
+    stream(publisher, start_ns, count, insert(start_ns) if insert else None)
+    expected_count = int(np.floor((count - 1) * SAMPLE_NS * 1e-9 * 120 + 1e-6)) + 1
+    wait_until(lambda: len(since(frames, start_ns)) >= expected_count, timeout=20,
+               what='all mocap frames')
+    return since(frames, start_ns), start_ns
+
+
+def test_separate_process_publishes_mocap_frames_of_the_full_simulation(harness):
+    node = NodeProcess('plant_sim', parameters={**NOISE_FREE, 'twin.mocap.latency': 0.0})
+    count = int(GAIT.period * 1e9 / SAMPLE_NS) + 1
+    try:
+        frames, start_ns = run_stream(harness, count)
+    finally:
+        code, output = node.stop()
+    assert code == 0, output
+    check_frames(frames, start_ns, count)
+
+
+def bad_messages(start_ns):
+    """A NaN between samples 19 and 20, then before sample 30 a step back in time and a lone joint."""
     missing = JointState(name=['front_joint'], position=[0.1], velocity=[0.0])
     missing.header.stamp.sec, missing.header.stamp.nanosec = divmod(start_ns + 25 * SAMPLE_NS, 10**9)
-    bad = {20: [joint_state(start_ns + 20 * SAMPLE_NS - SAMPLE_NS // 2, 0.0, position=[np.nan, 0.0])],
-           30: [joint_state(start_ns + 5 * SAMPLE_NS, 0.05), missing]}
-    count = 101
-    stream(harness, publisher, start_ns, count, insert=bad)
-    wait_until(lambda: len(since(frames, start_ns)) >= 121, timeout=20, what='all mocap frames')
-    check_frames(since(frames, start_ns), start_ns, count)
+    return {20: [joint_state(start_ns + 20 * SAMPLE_NS - SAMPLE_NS // 2, 0.0, position=[np.nan, 0.0])],
+            30: [joint_state(start_ns + 5 * SAMPLE_NS, 0.05), missing]}
+
+
+def test_bad_messages_are_refused_and_lose_nothing(harness):
+    overrides = [Parameter(k, value=v) for k, v in {**NOISE_FREE, 'twin.mocap.latency': 0.0}.items()]
+    twin = harness.add(PlantSim(context=harness.context, parameter_overrides=overrides))
+    frames, start_ns = run_stream(harness, 101, insert=bad_messages)
+    check_frames(frames, start_ns, 101)
     # Priming samples that arrive after the reset are refused as stale; these three are the bad ones.
-    assert {k: twin._rejected.get(k) for k in ('non-finite', 'refused', 'missing joints')} == {
+    assert {k: twin.rejections.counts.get(k) for k in ('non-finite', 'refused', 'missing joints')} == {
         'non-finite': 1, 'refused': 1, 'missing joints': 1}
 
 

@@ -15,9 +15,8 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JointMessageError,
-                                           Param, ValidatedParameters, diagnostic_status,
-                                           match_joints, non_negative, number, positive, run,
-                                           stamp_ns)
+                                           Param, Rejections, ValidatedParameters, diagnostic_status,
+                                           joint_sample, non_negative, number, positive, run)
 from snakeboard_gaits.nodes.estimator import yaw_to_quaternion
 from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
 
@@ -26,13 +25,14 @@ from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
 TWIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
+# The twin's physics: the model parameters of robot.yaml under twin.*, by default with a massive
+# centre link (the real robot) where the estimator's model has none.
+_MODEL = {p.name: p for p in COMMON_PARAMETERS}
+TWIN_PHYSICS = {'m': 1.0, 'j': 0.04, 'R': 0.2, 'H': 0.1, 'm0': 1.0, 'j0': 0.01}
+
 TWIN_PARAMETERS = [
-    Param('twin.m', 1.0, 'Twin: outer-link distal mass [kg]', positive, number),
-    Param('twin.j', 0.04, 'Twin: outer-link inertia [kg m^2]', non_negative, number),
-    Param('twin.R', 0.2, 'Twin: outer-link length, wheel axle to joint [m]', positive, number),
-    Param('twin.H', 0.1, 'Twin: half length of the centre link [m]', positive, number),
-    Param('twin.m0', 1.0, 'Twin: centre-link mass [kg]', non_negative, number),
-    Param('twin.j0', 0.01, 'Twin: centre-link inertia about its middle [kg m^2]', non_negative, number),
+    *(Param(f'twin.{name}', default, f'Twin: {_MODEL[name].description}', _MODEL[name].check,
+            _MODEL[name].convert) for name, default in TWIN_PHYSICS.items()),
     Param('twin.max_gap', 0.1, 'Longest gap between joint samples bridged by interpolation [s]; after '
           'a longer one the twin restarts from rest', positive, number),
     Param('twin.frame_id', 'odom', 'Frame of measured_pose (REP 105)'),
@@ -45,12 +45,11 @@ TWIN_PARAMETERS = [
     Param('twin.mocap.seed', 0, 'Seed of the noise generator',
           lambda value: None if value >= 0 else f'must be >= 0, got {value}', int),
 ]
-PHYSICS = ('m', 'j', 'R', 'H', 'm0', 'j0')
 
 
 def make_twin(values):
     """Build the :class:`Twin` the validated parameter values describe (ValueError if impossible)."""
-    plant = vis_plant(**{name: values[f'twin.{name}'] for name in PHYSICS})
+    plant = vis_plant(**{name: values[f'twin.{name}'] for name in TWIN_PHYSICS})
     return Twin(plant, rate=values['twin.mocap.rate'], latency=values['twin.mocap.latency'],
                 position_noise=values['twin.mocap.position_noise'],
                 angle_noise=values['twin.mocap.angle_noise'], seed=values['twin.mocap.seed'],
@@ -73,8 +72,7 @@ class PlantSim(Node):
         self._twin = None
         self.params = ValidatedParameters(self, self.PARAMETERS, self._apply)
         self._apply(self.params.values)
-        self._rejected = {}                 # kind of rejection -> count
-        self._last_rejection = ''
+        self.rejections = Rejections(self.get_logger(), 'joint_states sample')
         self.frames_published = 0
         self._pose_pub = self.create_publisher(PoseStamped, 'measured_pose', TWIN_QOS)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
@@ -101,30 +99,20 @@ class PlantSim(Node):
         self.get_logger().info(response.message)
         return response
 
-    def _reject(self, reason):
-        kind = reason.split(':')[0]
-        self._rejected[kind] = self._rejected.get(kind, 0) + 1
-        self._last_rejection = reason
-        self.get_logger().warning(f'joint_states sample rejected: {reason}', throttle_duration_sec=2.0)
-
     def _on_joint_states(self, msg):
         try:
-            r, rdot = match_joints(msg, self.params['joint_names'], need_velocity=True)
+            stamp, r, rdot = joint_sample(msg, self.params['joint_names'])
         except JointMessageError as error:
-            self._reject(str(error))
-            return
-        stamp = stamp_ns(msg.header.stamp)
-        if stamp == 0:
-            self._reject('unstamped: header.stamp is zero')
+            self.rejections.add(str(error))
             return
         if self._reset_ns is not None and stamp < self._reset_ns:
-            self._reject('stale: stamped before the last restart of the twin')
+            self.rejections.add('stale: stamped before the last restart of the twin')
             return
         epoch = stamp if self._epoch_ns is None else self._epoch_ns
         try:
             outcome = self._twin.add_joint_sample((stamp - epoch) * 1e-9, r, rdot)
         except RejectedSample as error:
-            self._reject(f'refused: {error}')
+            self.rejections.add(f'refused: {error}')
             return
         self._epoch_ns = epoch
         if outcome == 'restarted':
@@ -149,13 +137,14 @@ class PlantSim(Node):
     def _publish_diagnostics(self):
         twin = self._twin
         values = {'frames_published': self.frames_published, 'restarts': twin.restarts,
-                  'frames_dropped_in_gaps': twin.frames_dropped, 'last_rejection': self._last_rejection,
-                  **{f'rejected: {k}': v for k, v in self._rejected.items()}}
+                  'frames_dropped_in_gaps': twin.frames_dropped,
+                  'last_rejection': self.rejections.last,
+                  **{f'rejected: {k}': v for k, v in self.rejections.counts.items()}}
         started = self._epoch_ns is not None
         level, message = DiagnosticStatus.OK, 'running' if started else 'waiting for joint_states'
-        if self._last_rejection:
-            level, message = DiagnosticStatus.WARN, f'rejected samples; last: {self._last_rejection}'
-            self._last_rejection = ''
+        if self.rejections.last:
+            level, message = DiagnosticStatus.WARN, f'rejected samples; last: {self.rejections.last}'
+            self.rejections.last = ''
         array = DiagnosticArray(status=[diagnostic_status(f'{self.get_name()}: twin', level, message,
                                                           values)])
         array.header.stamp = self.get_clock().now().to_msg()
