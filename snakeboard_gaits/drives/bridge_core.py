@@ -170,7 +170,7 @@ class BridgeCore:
         self._last_setpoint = None
         self._deadline = None
         self._next_heartbeat = -math.inf
-        self._configured_at = None
+        self._watch_from = None   # staleness counts for stamps since then, and for all after a grace
         self._ticks = 0
 
     # ---- life cycle -------------------------------------------------------------------------------
@@ -194,7 +194,7 @@ class BridgeCore:
         for drive in self.drives:
             drive.configure()
         with self.lock:
-            self._configured_at = self.clock()
+            self._watch_from = self.clock()
             self._event('drives configured: ' + ', '.join(f'{d.joint} (node {d.node_id})' for d in self.drives))
 
     def activate(self):
@@ -402,19 +402,24 @@ class BridgeCore:
             return
         self._event(f'bus reopened after: {self._bus_broken}')
         self._bus_broken = None
+        if self._watch_from is not None:
+            self._watch_from = now
         self.stop_now('quick_stop')
 
     def _check_drives(self, now):
         if self.state in (State.FAULT, State.ESTOP):
             return
-        grace_over = self._configured_at is not None and now - self._configured_at > self.config.answer_timeout
+        # Staleness counts once the drives are configured (and again after a reopened bus) for every
+        # drive heard from since, and for all of them once answer_timeout has passed.
+        watch_from = math.inf if self._watch_from is None else self._watch_from
+        grace_over = now >= watch_from + self.config.answer_timeout
         for drive in self.drives:
             for what, stamp, limit in (
                     ('feedback', None if drive.feedback is None else drive.feedback.stamp,
                      self.config.feedback_timeout),
                     ('heartbeat', drive.heartbeat_stamp, self.config.heartbeat_loss)):
                 age = math.inf if stamp is None else now - stamp
-                if (stamp is not None or grace_over) and age > limit:
+                if (grace_over or (stamp is not None and stamp >= watch_from)) and age > limit:
                     self._fault(f'{drive.joint} (node {drive.node_id}): {what} stale for '
                                 f'{age * 1e3:.0f} ms (limit {limit * 1e3:.0f} ms)')
                     return
