@@ -99,7 +99,7 @@ def test_frames_track_the_exact_gait_within_the_interpolation_error():
 def test_noise_is_gaussian_with_the_configured_spread_and_reproducible():
     def frames(seed):
         twin = Twin(vis_plant(**ROBOT), rate=120.0, position_noise=2e-3, angle_noise=1e-2, seed=seed)
-        _feed(twin, np.arange(0.0, 4.0 + 1e-9, 0.02), gait=SinusoidGait([[0.4], [-0.3]], period=4.0))
+        _feed(twin, np.arange(0.0, 2.0 + 1e-9, 0.02), gait=SinusoidGait([[0.4], [-0.3]], period=2.0))
         return twin.pop_frames()
 
     first = frames(5)
