@@ -71,7 +71,7 @@ def _sympy_os():
     ('vis', _sympy_vis, dict(m=1.0, j=1.0, R=2.0, H=1.0, m0=0.0, j0=0.0)),
     ('os', _sympy_os, dict(M=2.0, H=0.6, Jr=0.1, Jw=0.05)),
 ])
-def test_numeric_terms_equal_sympy_euler_lagrange(system, derive, params):
+def test_numeric_terms_and_solution_equal_sympy_euler_lagrange(system, derive, params):
     q, qd, symbols, kinetic, rows = derive()
     mass, bias = _euler_lagrange(kinetic, q, qd)
     constraint = sp.Matrix(rows).jacobian(qd)
@@ -88,6 +88,20 @@ def test_numeric_terms_equal_sympy_euler_lagrange(system, derive, params):
         got = plant.terms(qv, qdv)
         for name, e, g in zip(('M', 'C', 'W', 'Wdot qdot'), expected, got):
             np.testing.assert_allclose(g, e.reshape(g.shape), rtol=1e-12, atol=1e-12, err_msg=name)
+        # Eq. 3 with the sympy terms, unknowns (base acceleration, lambda, tau) in one 7x7 solve:
+        # M qdd + C = W^T lambda + (0, 0, 0, tau) and W qdd + Wdot qdot = 0, joints prescribed.
+        mass, bias, constraint, constraint_bias = (e.reshape(g.shape) for e, g in zip(expected, got))
+        rddot = rng.normal(size=2)
+        system = np.zeros((7, 7))
+        system[:5, :3], system[:5, 3:5], system[3:5, 5:] = mass[:, :3], -constraint.T, -np.eye(2)
+        system[5:, :3] = constraint[:, :3]
+        rhs = np.concatenate((-mass[:, 3:] @ rddot - bias, -constraint[:, 3:] @ rddot - constraint_bias))
+        solution = np.linalg.solve(system, rhs)
+        tau, lam = plant.joint_torques(qv, qdv, rddot)
+        np.testing.assert_allclose(plant.base_acceleration(qv, qdv, rddot)[0], solution[:3],
+                                   rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(lam, solution[3:5], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(tau, solution[5:], rtol=1e-9, atol=1e-9)
 
 
 def _fourier_gait(seed):

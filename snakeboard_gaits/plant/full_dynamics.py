@@ -196,11 +196,6 @@ class FullModel:
             constraint_bias[i] = -sa * acc_x + ca * acc_y - alphadot * (ca * vx + sa * vy)
         return np.array(mass), np.array(bias), np.array(constraint), np.array(constraint_bias)
 
-    def kinetic_energy(self, q, qdot):
-        """Return the kinetic energy 1/2 qdot^T M(q) qdot [J]."""
-        qdot = np.asarray(qdot, dtype=float)
-        return 0.5 * qdot @ self.terms(q, qdot)[0] @ qdot
-
     def margin(self, q):
         """Sine of the angle between the two wheel constraints on the body velocity (0: singular)."""
         return _constraint_margin(self.terms(q, np.zeros(5))[2])
