@@ -76,7 +76,8 @@ def _constraint_margin(constraint):
     The body-frame rows differ from these global ones by a rotation, which keeps the angle.
     """
     w1, w2 = constraint[0, :3], constraint[1, :3]
-    return np.sqrt(np.dot(*[_cross(w1, w2)] * 2) / (np.dot(w1, w1) * np.dot(w2, w2)))
+    normal = _cross(w1, w2)
+    return math.sqrt((normal @ normal) / ((w1 @ w1) * (w2 @ w2)))
 
 
 @dataclass
