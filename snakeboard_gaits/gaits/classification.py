@@ -6,7 +6,8 @@
   number is piecewise constant between the loop's crossings, and F_i is integrated exactly there
   by Gauss-Legendre quadrature. By Stokes it equals oint A_i . dr (checked in the tests).
 - Dynamic side: the scaled momentum rho(t) from rest, from the simulation.
-A gait is PK if rho stays ~0, PD if every volume is ~0, KD if both are not; 'none' if both vanish.
+A gait is PK if rho stays ~0 (no dynamic phase), else PD if every volume is ~0 (no geometric phase
+to first order), else KD.
 """
 from dataclasses import dataclass
 
@@ -19,6 +20,8 @@ ROWS = 256                # rows in phi2 (split over the bands between tangent r
 MIN_ROWS_PER_BAND = 16
 NODES_PER_PIECE = 8       # Gauss-Legendre nodes along phi1 on each constant-winding piece
 RELATIVE_TOL = 1e-4       # |volume| or |rho| below this fraction of its scale counts as zero
+VOLUME_FLOOR = 1e-6       # a direction the loop barely moves (e.g. the OS's y) is judged on this
+                          # fraction of the largest scale, not on its own (possibly zero) scale
 
 
 def _row_pieces(loop, y):
@@ -136,7 +139,7 @@ class Classification:
     Attributes
     ----------
     family : str
-        'PK' (rho ~ 0), 'PD' (all volumes ~ 0), 'KD' (neither), 'none' (both: no net motion).
+        'PK' (rho ~ 0), else 'PD' (all volumes ~ 0), else 'KD'.
     volumes : ndarray (3,)
         Signed volume under F_1, F_2, F_3 (winding-number weighted).
     volume_scale : ndarray (3,)
@@ -188,9 +191,11 @@ def classify(model, gait, result=None, tol=RELATIVE_TOL):
     sigma_norm = np.linalg.norm(model.evaluate_fast(r).Sigma, ord=2, axis=(-2, -1))
     rho_scale = float(np.sum(sigma_norm * np.sum(rdot**2, axis=-1)) * gait.period / LOOP_SAMPLES)
     rho_max = float(np.max(np.abs(result.rho)))
-    kinematic = rho_max <= tol * rho_scale
-    dynamic = bool(np.all(np.abs(volumes) <= tol * max(volume_scale.max(), np.finfo(float).tiny)))
-    family = {(True, True): 'none', (True, False): 'PK', (False, True): 'PD',
-              (False, False): 'KD'}[(kinematic, dynamic)]
+    if rho_max <= tol * rho_scale:
+        family = 'PK'
+    elif np.all(np.abs(volumes) <= tol * np.maximum(volume_scale, VOLUME_FLOOR * volume_scale.max())):
+        family = 'PD'
+    else:
+        family = 'KD'
     return Classification(family=family, volumes=volumes, volume_scale=volume_scale, rho_max=rho_max,
                           rho_scale=rho_scale, area=enclosed_area(gait))

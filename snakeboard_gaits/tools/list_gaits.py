@@ -1,0 +1,83 @@
+"""List the paper's named gaits: expressions, period, family, claimed direction, the §8 classification
+and the displacement of one period from rest, each on the model parameters the gait is stated for.
+
+Examples:
+  list_gaits
+  list_gaits --system os --json
+  list_gaits KD_VS_3 EXP_3
+  list_gaits --no-analysis
+"""
+import argparse
+import json
+
+import numpy as np
+
+from ..gaits.classification import classify
+from ..gaits.library import gait_names, get_spec
+from ..mechanics import simulate
+from . import cli
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(prog='list_gaits', description=__doc__, formatter_class=cli.Formatter)
+    parser.add_argument('names', nargs='*', metavar='NAME', help='gaits to list (default: all)')
+    parser.add_argument('--system', choices=('vis', 'os'), help='only the gaits of this system')
+    parser.add_argument('--json', action='store_true', help='print a JSON list, one object per gait')
+    parser.add_argument('--no-analysis', action='store_true',
+                        help='skip simulation and classification (fast: the data only)')
+    return parser
+
+
+def describe(spec, analyse=True):
+    """One gait as plain data; with ``analyse``, also its classification and one-period displacement."""
+    phi1, phi2 = spec.describe()
+    row = {'name': spec.name, 'system': spec.system, 'params': spec.params, 'phi1': phi1, 'phi2': phi2,
+           'period': spec.period, 'family': spec.family, 'claimed': str(spec.claimed),
+           'moves': str(spec.moves), 'note': spec.note, 'disagreement': spec.disagreement}
+    if analyse:
+        model, gait = spec.model(), spec.build()
+        result = simulate(model, gait)
+        classification = classify(model, gait, result)
+        x, y, theta = result.final_pose.tolist()
+        row.update(classification=classification.family, volumes=classification.volumes.tolist(),
+                   rho_max=classification.rho_max, displacement={'x': x, 'y': y, 'theta': theta},
+                   min_margin=float(np.min(result.margin)))
+    return row
+
+
+def _print_row(row):
+    params = ', '.join(f'{k}={v:g}' for k, v in row['params'].items())
+    print(f"{row['name']}  [{row['system']} {params}]  family {row['family']}  claimed {row['claimed']}"
+          f"  moves {row['moves']}  period {row['period']:.6g} s")
+    if row['phi1'] == row['phi2']:
+        print(f"  phi1, phi2: {row['phi1']}")
+    else:
+        print(f"  phi1 = {row['phi1']}\n  phi2 = {row['phi2']}")
+    if 'classification' in row:
+        d = row['displacement']
+        print(f"  classified {row['classification']}  volumes "
+              + ' '.join(f'{v:+.4g}' for v in row['volumes'])
+              + f"  max|rho| {row['rho_max']:.3g}  one period: x {d['x']:+.5f} y {d['y']:+.5f} "
+                f"theta {d['theta']:+.5f}")
+    if row['disagreement']:
+        print(f"  disagrees with the paper: {row['disagreement']}")
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+
+    def work():
+        names = args.names or gait_names(args.system)
+        specs = [get_spec(name) for name in names]
+        rows = [describe(spec, analyse=not args.no_analysis) for spec in specs
+                if args.system is None or spec.system == args.system]
+        if args.json:
+            print(json.dumps(rows))
+            return
+        for row in rows:
+            _print_row(row)
+    return cli.run(work)
+
+
+if __name__ == '__main__':
+    main()
