@@ -127,7 +127,7 @@ VIS_PARAMS = {
 
 def _assert_same_final_pose(system, params, gait):
     reduced = simulate(make_model(system, **params), gait)
-    full = make_plant(system, **params).simulate(gait, rtol=1e-12, atol=1e-13)
+    full = make_plant(system, **params).simulate(gait)
     difference = np.asarray(reduced.final_pose) - full.final_pose
     difference[2] = np.angle(np.exp(1j * difference[2]))
     assert np.max(np.abs(difference)) <= 1e-8, (reduced.final_pose, full.final_pose)
