@@ -11,6 +11,7 @@ from pathlib import Path
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 import can
@@ -63,23 +64,27 @@ def config_file(tmp_path, protocol, interface, channel):
 
 
 class Observer:
-    """A third client on the shared bus, collecting every frame with its receive time."""
+    """A third client on the shared bus, collecting every frame with its receive time (own thread)."""
 
     def __init__(self, interface, channel):
         self.bus = can.Bus(interface=interface, channel=channel)
         self.frames = []
+        self._stop = threading.Event()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
 
-    def pump(self, seconds):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            msg = self.bus.recv(0.02)
+    def _read(self):
+        while not self._stop.is_set():
+            msg = self.bus.recv(0.05)
             if msg is not None:
                 self.frames.append((time.monotonic(), msg))
 
     def since(self, t0):
-        return [m for t, m in self.frames if t >= t0]
+        return [m for t, m in list(self.frames) if t >= t0]
 
     def close(self):
+        self._stop.set()
+        self._reader.join()
         self.bus.shutdown()
 
 
@@ -120,21 +125,20 @@ def run_end_to_end(protocol, interface, channel, tmp_path, harness):  # noqa: F8
 
         def reached():
             publisher.publish(JointState(name=['front_joint', 'rear_joint'], position=target))
-            observer.pump(0.01)
             return states and all(abs(p - t) < 0.01 for p, t in zip(states[-1].position, target))
-        wait_until(reached, 20.0, interval=0.0, what='joint_states at the setpoint')
+        wait_until(reached, 20.0, interval=0.01, what='joint_states at the setpoint')
 
         bridge.process.kill()                      # SIGKILL: no chance to disable anything
         bridge.process.wait(10)
         killed = time.monotonic()
-        observer.pump(STOP_BOUND)
+        time.sleep(STOP_BOUND)   # the drives' own timeouts at work: nothing to poll for
         sim_log.seek(0)
         lines = sim_states(sim_log.read())
         assert lines and lines[-1] == (True, True), 'drives still driven after the bridge died'
         late = observer.since(killed + DRIVE_TIMEOUT + 0.3)
         if protocol == 'cia402':
-            emcy = {m.arbitration_id - cia402.EMCY_BASE for t, m in observer.frames
-                    if t >= killed and m.arbitration_id in (0x81, 0x82)
+            emcy = {m.arbitration_id - cia402.EMCY_BASE for m in observer.since(killed)
+                    if m.arbitration_id in (0x81, 0x82)
                     and cia402.decode_emcy(m.data).code == cia402.EMCY_HEARTBEAT_ERROR}
             assert emcy == {1, 2}
         else:
@@ -146,14 +150,15 @@ def run_end_to_end(protocol, interface, channel, tmp_path, harness):  # noqa: F8
         # A new bridge clears the faults on activation; SIGTERM then disables the drives.
         states.clear()
         bridge = NodeProcess('can_bridge_node', params_files=[path], parameters={'autostart': 'true'})
-        wait_until(lambda: (observer.pump(0.05), len(states) > 5)[1], 20.0, interval=0.0,
-                   what='joint_states of the second bridge')
-        wait_until(lambda: (observer.pump(0.05), sim_log.seek(0),
-                            sim_states(sim_log.read())[-1] == (False, False))[2], 10.0, interval=0.0,
-                   what='the drives enabled again')
+        wait_until(lambda: len(states) > 5, 20.0, what='joint_states of the second bridge')
+        try:
+            wait_until(lambda: (sim_log.seek(0), sim_states(sim_log.read())[-1] == (False, False))[1], 10.0,
+                       what='the drives enabled again')
+        except AssertionError as error:
+            raise AssertionError(f'{error}: {bridge.output()}') from None
         stop_sent = time.monotonic()
         code, output = bridge.stop(sig=15)
-        observer.pump(0.3)
+        time.sleep(0.3)   # frames still in the relay
         assert code == 0, output
         after = observer.since(stop_sent)
         if protocol == 'cia402':
@@ -166,7 +171,8 @@ def run_end_to_end(protocol, interface, channel, tmp_path, harness):  # noqa: F8
         else:
             idle = [m for m in after if odrive.split_id(m.arbitration_id)[1] == odrive.Cmd.SET_AXIS_STATE
                     and m.data[0] == odrive.AxisState.IDLE]
-            assert {odrive.split_id(m.arbitration_id)[0] for m in idle} == {1, 2}
+            assert {odrive.split_id(m.arbitration_id)[0] for m in idle} == {1, 2}, \
+                (output, sorted({odrive.split_id(m.arbitration_id) for m in after}))
         bridge = None
     finally:
         if bridge is not None:

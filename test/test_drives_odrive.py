@@ -61,3 +61,18 @@ def test_error_names():
     assert odrive.describe_errors(0x0100_0020) == 'DRV_FAULT|WATCHDOG_TIMER_EXPIRED'
     assert odrive.describe_errors(0) == 'NONE'
     assert odrive.describe_errors(0x8000_0000) == '0x80000000'
+
+
+def test_stop_requests_do_not_trust_an_old_heartbeat():
+    """The last heartbeat said IDLE, but an enable request may since have closed the loop: a new
+    disable or quick-stop goal is sent at once; repeats only while the heartbeat disagrees."""
+    from snakeboard_gaits.drives.interface import Command
+    from snakeboard_gaits.drives.odrive import ODriveDrive
+    drive = ODriveDrive('front_joint', 1, bus=None, settings={'resend_periods': 3})
+    drive.handle(odrive.heartbeat(1, 0, AxisState.IDLE), 0.0)
+    enable = drive.frames(Command('enable', 0.5, 0.0))
+    assert [m.arbitration_id for m in enable] == [0x27, 0x2C]
+    disable = drive.frames(Command('disable', 0.5, 0.0))
+    assert [(m.arbitration_id, bytes(m.data)) for m in disable] == [(0x27, bytes([1, 0, 0, 0]))]
+    assert all(not drive.frames(Command('disable', 0.5, 0.0)) for _ in range(5))
+    assert [m.arbitration_id for m in drive.frames(Command('quick_stop', 0.5, 0.0))] == [0x22]

@@ -267,18 +267,21 @@ class ODriveDrive(Drive):
 
     def frames(self, command):
         goal, out = command.goal, []
+        # A stop is sent at once whatever the last heartbeat said (it may be older than the state).
+        new_goal = goal != self._last_goal
+        due = self._due(goal)
         closed_loop = self.axis_state is AxisState.CLOSED_LOOP_CONTROL
         if goal == 'enable':
-            if not closed_loop and self._due(goal):
+            if not closed_loop and due:
                 out.append(set_axis_state(self.node_id, AxisState.CLOSED_LOOP_CONTROL))
             out.append(set_input_pos(self.node_id, command.position, command.velocity))
         elif goal == 'quick_stop':
-            if (closed_loop or not self.axis_error & ESTOP_REQUESTED) and self._due(goal):
+            if new_goal or (due and (closed_loop or not self.axis_error & ESTOP_REQUESTED)):
                 out.append(estop(self.node_id))
         elif goal == 'fault_reset':
-            if self._due(goal):
+            if due:
                 out.append(clear_errors(self.node_id))
-        elif self.axis_state is not AxisState.IDLE and self._due(goal):
+        elif new_goal or (due and self.axis_state is not AxisState.IDLE):
             out.append(set_axis_state(self.node_id, AxisState.IDLE))
         return out
 
