@@ -4,8 +4,8 @@ estimator:
   ros__parameters:
     initial_pose: [0.0, 0.0, 0.0]  # (x, y, theta) in odom where the prediction starts without mocap
     max_gap: 0.1           # longest integrated time between two joint samples [s]; longer: rejected
-    publish_every: 1       # publish the prediction after every N accepted samples
-    path_every: 10         # every N-th published pose goes into predicted_path
+    publish_period: 0.01   # measurement time between published predictions [s]; 0 = every sample
+    path_period: 0.1       # measurement time between poses of predicted_path [s] (published each 1 s)
     path_length: 1000      # most poses kept in predicted_path
     odom_frame: odom       # frame of the prediction and of measured_pose (REP 105)
     base_frame: base_link

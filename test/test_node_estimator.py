@@ -26,6 +26,8 @@ T0_NS = 1_700_000_000 * 10**9          # stamps near today's epoch: the node mus
 # The paper's KD_VS_1 (NOTES.md), retimed to PERIOD: moves in +x.
 GAIT = SinusoidGait([[np.pi / 4], [np.pi / 4]], [[-np.pi / 8], [np.pi / 8]], period=PERIOD, name='KD_VS_1')
 DEEP = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+EVERY_SAMPLE = {'publish_period': 0.0}   # a prediction per sample: the tests pace their input on it
+OVERRIDES = [Parameter(name, value=value) for name, value in EVERY_SAMPLE.items()]
 TOLERANCE_200HZ = 1e-4                 # m and rad, the issue's bound
 # At 50 Hz the cubic Hermite interpolation between samples (from positions and velocities) errs by
 # about h^4 max|d4r/dt4| / 384 = 4e-10 rad for this gait; the final pose came out within 2e-11 of the
@@ -64,7 +66,7 @@ def pose_of(msg):
 
 
 class Feeder:
-    """Publishes joint_states and keeps at most ``ahead`` accepted samples in flight (no losses)."""
+    """Publishes joint_states and keeps at most ``ahead`` expected predictions in flight (no losses)."""
 
     def __init__(self, harness, ahead=4):
         self.harness = harness
@@ -74,24 +76,25 @@ class Feeder:
         self.poses = harness.collect(PoseStamped, 'predicted_pose', DEEP)
         self.diagnostics = harness.collect(DiagnosticArray, '/diagnostics')
         self.ahead = ahead
-        self.accepted = 0
+        self.expected = 0
         harness.wait_for_subscribers(self.publisher)
         harness.wait_for_publishers('predicted_pose')
 
-    def send(self, msg, accepted=True, ahead=None):
-        """Publish ``msg``; then wait until at most ``ahead`` accepted samples are unprocessed.
+    def send(self, msg, output=True, ahead=None):
+        """Publish ``msg`` (``output``: the estimator publishes a prediction for it); then wait until at
+        most ``ahead`` expected predictions are missing.
 
         The reader keeps 10 samples: a burst of rejected messages must start with nothing in flight
         (``ahead=0`` on the sample before) and end with ``ahead=0`` on the sample after.
         """
         self.publisher.publish(msg)
-        self.accepted += accepted
+        self.expected += output
         limit = self.ahead if ahead is None else ahead
-        wait_until(lambda: len(self.internals) >= self.accepted - limit,
-                   what=f'the estimator to keep up ({len(self.internals)} of {self.accepted} published)')
+        wait_until(lambda: len(self.internals) >= self.expected - limit,
+                   what=f'the estimator to keep up ({len(self.internals)} of {self.expected} published)')
 
     def finish(self):
-        wait_until(lambda: len(self.internals) >= self.accepted and len(self.poses) >= self.accepted,
+        wait_until(lambda: len(self.internals) >= self.expected and len(self.poses) >= self.expected,
                    what='the last prediction')
         return self.poses[-1]
 
@@ -117,7 +120,7 @@ def assert_final_pose(pose_msg, offline, tolerance):
 
 
 def test_separate_process_200_hz_matches_the_offline_simulation(harness, offline):
-    node = NodeProcess('estimator')
+    node = NodeProcess('estimator', parameters=EVERY_SAMPLE)
     try:
         feeder = Feeder(harness)
         for stamp, r, rdot in samples(200):
@@ -139,15 +142,29 @@ def test_separate_process_200_hz_matches_the_offline_simulation(harness, offline
 
 
 def test_one_executor_50_hz_matches_within_the_stated_bound(harness, offline):
-    harness.add(Estimator(context=harness.context))
+    harness.add(Estimator(context=harness.context, parameter_overrides=OVERRIDES))
     feeder = Feeder(harness)
     for stamp, r, rdot in samples(50):
         feeder.send(joint_state(stamp, r, rdot))
     assert_final_pose(feeder.finish(), offline, TOLERANCE_50HZ)
 
 
+def test_decimated_output_integrates_every_sample_in_batches(harness, offline):
+    period = 0.025                                   # every 5th sample at 200 Hz
+    harness.add(Estimator(context=harness.context, parameter_overrides=[Parameter('publish_period', value=period)]))
+    feeder = Feeder(harness, ahead=0)
+    stream = samples(200)
+    for k, (stamp, r, rdot) in enumerate(stream):
+        feeder.send(joint_state(stamp, r, rdot), output=k % 5 == 0)
+    last = feeder.finish()
+    stamps = np.array([stamp_of(m) for m in feeder.poses])
+    assert np.all(np.diff(stamps) == 25_000_000) and len(stamps) == (len(stream) - 1) // 5 + 1
+    np.testing.assert_allclose(pose_of(last), offline.at((stamps[-1] - T0_NS) * 1e-9)['pose'][0],
+                               atol=TOLERANCE_200HZ)
+
+
 def test_bad_samples_are_rejected_counted_and_never_integrated(harness, offline):
-    node = NodeProcess('estimator', parameters={'max_gap': 0.05})
+    node = NodeProcess('estimator', parameters={**EVERY_SAMPLE, 'max_gap': 0.05})
     try:
         feeder = Feeder(harness)
         stream = samples(200)
@@ -164,14 +181,14 @@ def test_bad_samples_are_rejected_counted_and_never_integrated(harness, offline)
                 ]
                 bad[3].header.stamp.sec, bad[3].header.stamp.nanosec = divmod(stamp, 10**9)
                 for msg in bad:
-                    feeder.send(msg, accepted=False)
+                    feeder.send(msg, output=False)
             # names in another order and an extra joint: matched by name, accepted
             names = ('rear_joint', 'wheel', 'front_joint')
             feeder.send(joint_state(stamp, [r[1], 7.0, r[0]], [rdot[1], 0.0, rdot[0]], names=names),
                         ahead=0 if k in (99, 100) else None)
         last = feeder.finish()
         # a gap > max_gap is not integrated (the core restarts there): the prediction stays
-        feeder.send(joint_state(stream[-1][0] + 500_000_000, stream[-1][1], stream[-1][2]), accepted=False)
+        feeder.send(joint_state(stream[-1][0] + 500_000_000, stream[-1][1], stream[-1][2]), output=False)
         values = feeder.diagnostic_values()
         assert node.alive()
     finally:
@@ -207,7 +224,7 @@ def test_a_flood_leaves_the_node_up_and_reporting(harness):
 
 
 def test_motion_capture_aligns_the_start_and_the_error_is_published(harness, offline):
-    estimator = harness.add(Estimator(context=harness.context))
+    estimator = harness.add(Estimator(context=harness.context, parameter_overrides=OVERRIDES))
     feeder = Feeder(harness)
     mocap = harness.node.create_publisher(PoseStamped, 'measured_pose', MEASURED_POSE_QOS)
     errors = harness.collect(PoseStamped, 'pose_error')
@@ -246,7 +263,7 @@ def test_motion_capture_aligns_the_start_and_the_error_is_published(harness, off
 def test_parameters_are_validated_with_a_reason(harness):
     estimator = harness.add(Estimator(context=harness.context))
     results = harness.set_parameters('estimator', {'system': 'tricycle', 'm': -1.0, 'max_gap': 0.0,
-                                                   'publish_every': 0, 'initial_pose': [0.0, 1.0]})
+                                                   'publish_period': -1.0, 'initial_pose': [0.0, 1.0]})
     assert not any(ok for ok, _ in results)
     assert 'vis' in results[0][1] and 'm ' in results[1][1] and 'max_gap' in results[2][1]
     assert harness.set_parameters('estimator', {'m': 1.2}) == [(True, '')]      # a new model: restart
@@ -261,7 +278,8 @@ def test_generator_and_estimator_in_one_executor(harness):
     gait = [Parameter('phi1', value='pi/8*sin(t)'), Parameter('phi2', value='pi/8*cos(t)'),
             Parameter('ramp_time', value=0.2), Parameter('period', value=2.0)]
     harness.add(GaitGenerator(context=harness.context, parameter_overrides=gait))
-    harness.add(Estimator(context=harness.context, cli_args=['--ros-args', '-r', 'joint_states:=joint_setpoints']))
+    harness.add(Estimator(context=harness.context, parameter_overrides=OVERRIDES,
+                          cli_args=['--ros-args', '-r', 'joint_states:=joint_setpoints']))
     setpoints = harness.collect(JointState, 'joint_setpoints')
     poses = harness.collect(PoseStamped, 'predicted_pose')
     assert harness.call(Trigger, '/gait_generator/start').success

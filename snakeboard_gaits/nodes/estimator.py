@@ -21,8 +21,8 @@ from std_srvs.srv import Trigger
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            MEASURED_POSE_QOS, PATH_QOS, POSE_QOS, JointMessageError, Param,
                                            Rejections, ValidatedParameters, build_model, diagnostic_status,
-                                           finite_list, joint_sample, number, number_list, positive, run,
-                                           stamp_ns)
+                                           finite_list, joint_sample, non_negative, number, number_list,
+                                           positive, run, stamp_ns)
 
 INTERNAL_NAMES = ('rho', 'p',
                   'zeta_x', 'zeta_y', 'zeta_theta',
@@ -30,6 +30,10 @@ INTERNAL_NAMES = ('rho', 'p',
                   'dynamic_x', 'dynamic_y', 'dynamic_theta',
                   'xi_x', 'xi_y', 'xi_theta',
                   'margin')
+
+
+# predicted_path is published once per this much measurement time: its cost grows with its length.
+PATH_PUBLISH_PERIOD = 1.0
 
 
 def whole(minimum):
@@ -42,8 +46,11 @@ ESTIMATOR_PARAMETERS = [
           'without motion capture [m, m, rad]', finite_list(3), number_list),
     Param('max_gap', 0.1, 'Longest time between two joint samples that is integrated [s]; a longer '
           'gap is rejected', positive, number),
-    Param('publish_every', 1, 'Publish the prediction after every N accepted samples', whole(1), int),
-    Param('path_every', 10, 'Add every N-th published pose to predicted_path (and publish it)', whole(1), int),
+    Param('publish_period', 0.01, 'Measurement time between two published predictions [s]; 0 = after every '
+          'accepted sample. Samples in between are integrated in one batch (cheaper per sample)',
+          non_negative, number),
+    Param('path_period', 0.1, 'Measurement time between two poses of predicted_path [s] (published '
+          f'every {PATH_PUBLISH_PERIOD:g} s)', positive, number),
     Param('path_length', 1000, 'Most poses kept in predicted_path', whole(2), int),
     Param('odom_frame', 'odom', 'Frame of the prediction and of measured_pose (REP 105)'),
     Param('base_frame', 'base_link', 'Body frame: middle of the centre link, x along it'),
@@ -53,6 +60,11 @@ RESTART_PARAMETERS = ('system', 'm', 'j', 'R', 'H', 'm0', 'j0', 'M', 'Jr', 'Jw',
 # Predicted poses kept to compare with motion-capture samples stamped in the past.
 HISTORY = 4000
 PENDING_MEASUREMENTS = 1000
+
+
+def due(last, t, period):
+    """True when ``period`` seconds (measurement time) have passed since ``last`` (None: never)."""
+    return last is None or t - last >= period - 1e-9
 
 
 def yaw_to_quaternion(yaw, quaternion):
@@ -142,8 +154,10 @@ class Estimator(Node):
 
     def _reset_state(self):
         """Forget the predicted history and the error statistics (the caller resets the core)."""
-        self._since_publish = 0
-        self._publishes = 0
+        self._published_t = None               # core times of the last prediction, path pose, path
+        self._path_pose_t = None
+        self._path_published_t = None
+        self._path.clear()
         self._errors = ErrorStatistics()
         self._history.clear()
         self._pending_measured.clear()
@@ -176,14 +190,14 @@ class Estimator(Node):
             return
         if self._epoch_ns is None:
             self._start(stamp)
-        reason = self._core.push((stamp - self._epoch_ns) * 1e-9, r, rdot)
+        t = (stamp - self._epoch_ns) * 1e-9
+        reason = self._core.push(t, r, rdot)
         if reason:
             self._rejections.add(reason, count=False)          # the core counts its own
             return
         self._accepted_since_report += 1
-        self._since_publish += 1
-        if self._since_publish >= self.params['publish_every']:
-            self._since_publish = 0
+        if due(self._published_t, t, self.params['publish_period']):
+            self._published_t = t
             self._update()
 
     def _start(self, stamp):
@@ -235,9 +249,11 @@ class Estimator(Node):
         internals.header = pose.header
         self._internals_pub.publish(internals)
 
-        self._publishes += 1
-        if self._publishes % self.params['path_every'] == 0:
+        if due(self._path_pose_t, state.t, self.params['path_period']):
+            self._path_pose_t = state.t
             self._path.append(pose)
+        if due(self._path_published_t, state.t, PATH_PUBLISH_PERIOD):
+            self._path_published_t = state.t
             self._path_pub.publish(Path(header=pose.header, poses=list(self._path)))
         self._compare_measured()
 
