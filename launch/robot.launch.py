@@ -13,8 +13,9 @@ from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, ExecuteProcess
 from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackagePrefix
 
 from snakeboard_gaits.recording.topics import topic_names
 
@@ -25,9 +26,8 @@ def generate_launch_description():
     config = os.path.join(get_package_share_directory(PACKAGE), 'config')
     robot = os.path.join(config, 'robot.yaml')
     sim = LaunchConfiguration('sim')
-    bus = {'can_interface': LaunchConfiguration('can_interface'),
-           'can_channel': LaunchConfiguration('can_channel'),
-           'can_bitrate': LaunchConfiguration('can_bitrate')}
+    interface, channel, bitrate = (LaunchConfiguration(name) for name in ('can_interface', 'can_channel',
+                                                                          'can_bitrate'))
     return LaunchDescription([
         DeclareLaunchArgument('gait', default_value='KD_VS_1', description='gait of the library (list_gaits)'),
         DeclareLaunchArgument('can_interface', default_value='socketcan', description='python-can interface'),
@@ -41,12 +41,15 @@ def generate_launch_description():
              parameters=[robot, os.path.join(config, 'gait_generator.yaml'),
                          {'gait': LaunchConfiguration('gait'), 'autostart': sim}]),
         Node(package=PACKAGE, executable='can_bridge_node', name='can_bridge',
-             parameters=[robot, {**bus, 'autostart': sim}]),
+             parameters=[robot, {'can.interface': interface, 'can.channel': channel, 'can.bitrate': bitrate,
+                                 'autostart': sim}]),
         Node(package=PACKAGE, executable='estimator', name='estimator',
              parameters=[robot, os.path.join(config, 'estimator.yaml')]),
-        Node(package=PACKAGE, executable='motor_sim', name='motor_sim', condition=IfCondition(sim),
-             arguments=['--can-interface', bus['can_interface'], '--can-channel', bus['can_channel']],
-             parameters=[robot]),
+        # motor_sim is a plain CLI (no ROS): the same bus options as arguments
+        ExecuteProcess(cmd=[PathJoinSubstitution([FindPackagePrefix(PACKAGE), 'lib', PACKAGE, 'motor_sim']),
+                            '--config', robot, '--interface', interface, '--channel', channel,
+                            '--bitrate', bitrate],
+                       condition=IfCondition(sim), output='screen'),
         Node(package=PACKAGE, executable='plant_sim', name='plant_sim', condition=IfCondition(sim),
              parameters=[robot]),
         ExecuteProcess(cmd=['ros2', 'bag', 'record', '--storage', 'mcap', '--output', LaunchConfiguration('bag'),

@@ -3,6 +3,7 @@
 `launch` is not installable here, so the launch files are read as Python syntax trees.
 """
 import ast
+import importlib
 
 import pytest
 import yaml
@@ -44,8 +45,20 @@ def declared_arguments(path):
             and getattr(node.func, 'id', '') == 'DeclareLaunchArgument' and isinstance(node.args[0], ast.Constant)}
 
 
+def executables_run(path):
+    """Executables of Node(executable=...) and of ExecuteProcess commands built on the package prefix."""
+    run = keyword_strings(path, 'executable')
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', '') == 'PathJoinSubstitution':
+            parts = node.args[0].elts
+            if len(parts) == 4 and isinstance(parts[-1], ast.Constant):
+                run.add(parts[-1].value)
+    return run
+
+
 def test_every_executable_the_launch_files_run_is_a_console_script_and_installed():
-    executables = set().union(*(keyword_strings(LAUNCH / f, 'executable') for f in LAUNCH_FILES))
+    executables = set().union(*(executables_run(LAUNCH / f) for f in LAUNCH_FILES))
     assert {'gait_generator', 'estimator', 'can_bridge_node', 'motor_sim', 'plant_sim'} <= executables
     missing = sorted(executables - console_scripts())
     assert not missing, f'launch files run executables setup.py does not define: {missing}'
@@ -101,3 +114,32 @@ def test_robot_yaml_provides_every_shared_parameter_with_a_valid_value():
         assert param.name in values, f'robot.yaml lacks {param.name}'
         converted = param.convert(values[param.name])
         assert param.check is None or param.check(converted) is None, (param.name, values[param.name])
+
+
+def entry_modules():
+    """Console script name -> module of its entry point, from setup.py."""
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(getattr(t, 'id', '') == 'CONSOLE_SCRIPTS' for t in node.targets):
+            pairs = (ast.literal_eval(e).split('=') for e in node.value.elts)
+            return {name.strip(): target.strip().split(':')[0] for name, target in pairs}
+    raise AssertionError('setup.py has no CONSOLE_SCRIPTS')
+
+
+def test_parameters_the_launch_file_sets_are_declared_by_the_nodes():
+    modules = entry_modules()
+    tree = ast.parse((LAUNCH / 'robot.launch.py').read_text())
+    nodes = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, 'id', '') == 'Node']
+    checked = 0
+    for call in nodes:
+        keywords = {kw.arg: kw.value for kw in call.keywords}
+        executable = keywords['executable'].value
+        module = importlib.import_module(modules[executable])
+        declared = {p.name for cls in vars(module).values() for p in getattr(cls, 'PARAMETERS', [])
+                    if isinstance(cls, type)}
+        for item in keywords['parameters'].elts:
+            if isinstance(item, ast.Dict):
+                names = {key.value for key in item.keys}
+                assert names <= declared, (executable, sorted(names - declared))
+                checked += 1
+    assert checked >= 2
