@@ -205,3 +205,26 @@ def test_help_lists_the_parameters():
     result = subprocess.run([str(BIN / 'gait_generator'), '--help'], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0
     assert 'amplitude_scale' in result.stdout and 'ramp_time' in result.stdout
+
+
+def test_named_gait_retimed_and_scaled_equals_the_library_at_the_stamps(harness):
+    from snakeboard_gaits.gaits.library import get_gait
+    options = {'gait': 'KD_VS_1', 'period': 3.0, 'amplitude_scale': 0.5, 'ramp_time': 0.3}
+    generator = harness.add(GaitGenerator(context=harness.context,
+                                          parameter_overrides=[Parameter(k, value=v) for k, v in options.items()]))
+    setpoints = harness.collect(JointState, 'joint_setpoints')
+    harness.wait_for_subscribers(generator._publisher)
+    response = harness.call(Trigger, '/gait_generator/start')
+    assert response.success, response.message
+    t_gait = gait_start_ns(response.message)
+    wait_until(lambda: len(setpoints) > 10 and as_arrays(setpoints)[0][-1] > t_gait + 1.0e9, what='the gait')
+    stamps, r, v = as_arrays(setpoints)
+    tau = (stamps - t_gait) * 1e-9
+    in_gait = tau >= 0
+    reference = get_gait('KD_VS_1').with_period(3.0).with_amplitude(0.5)
+    r_lib, v_lib, _ = reference.evaluate(tau[in_gait])
+    np.testing.assert_allclose(r[in_gait], r_lib, atol=1e-8)
+    np.testing.assert_allclose(v[in_gait], v_lib, atol=1e-8)
+    full = get_gait('KD_VS_1').with_period(3.0).evaluate(tau[in_gait])[0]
+    assert np.ptp(full[:, 0]) > 1.9 * np.ptp(r[in_gait][:, 0])             # the loop really is halved
+    assert_no_jump(stamps, r, v)

@@ -3,8 +3,7 @@ import numpy as np
 import pytest
 
 from snakeboard_gaits.gaits.base import SinusoidGait
-from snakeboard_gaits.gaits.scheduler import (InfeasibleMotionError, JointLimits, PreparedGait,
-                                              QuinticBlend, SetpointScheduler)
+from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, JointLimits, QuinticBlend, SetpointScheduler
 
 LIMITS = JointLimits(position=2.4, velocity=4.0, acceleration=40.0)
 DT = 1.0 / 200.0
@@ -62,33 +61,6 @@ def test_quintic_derivatives_are_consistent():
                                atol=1e-6)
     np.testing.assert_allclose(numeric_derivative(lambda u: blend.evaluate(u)[1], t), blend.evaluate(t)[2],
                                atol=1e-6)
-
-
-# --- prepared gaits ------------------------------------------------------------------------------
-def test_prepared_gait_defaults_reproduce_the_gait():
-    gait = circle()
-    t = np.linspace(0, 7, 50)
-    for a, b in zip(PreparedGait(gait).evaluate(t), gait.evaluate(t)):
-        np.testing.assert_allclose(a, b, atol=1e-12)
-
-
-def test_prepared_gait_retimes_and_scales_about_the_centre():
-    offset = np.array([0.3, -0.2])
-    gait = SinusoidGait([[0.5], [0.2]], [[0.0], [0.4]], offset=offset)
-    prepared = PreparedGait(gait, period=4.0, scale=0.5)
-    t = np.linspace(0.0, 4.0, 33)
-    r = prepared.evaluate(t)[0]
-    np.testing.assert_allclose(r, offset + 0.5 * (gait.evaluate(t * 2 * np.pi / 4.0)[0] - offset), atol=1e-12)
-    np.testing.assert_allclose(numeric_derivative(lambda u: prepared.evaluate(u)[0], t), prepared.evaluate(t)[1],
-                               atol=1e-6)
-    np.testing.assert_allclose(numeric_derivative(lambda u: prepared.evaluate(u)[1], t), prepared.evaluate(t)[2],
-                               atol=1e-5)
-
-
-@pytest.mark.parametrize('kwargs', [{'period': 0.0}, {'period': np.nan}, {'scale': -1.0}, {'scale': np.inf}])
-def test_prepared_gait_rejects_bad_options(kwargs):
-    with pytest.raises(ValueError):
-        PreparedGait(circle(), **kwargs)
 
 
 # --- plans ---------------------------------------------------------------------------------------

@@ -11,8 +11,6 @@ from typing import Callable, NamedTuple, Optional
 
 import numpy as np
 
-from snakeboard_gaits.gaits.base import Gait
-
 # Samples per checked segment (and per gait period): dense enough that a limit violation between
 # samples is below a fraction of a percent for the smooth curves scheduled here.
 CHECK_SAMPLES = 2001
@@ -79,42 +77,6 @@ class Setpoint(NamedTuple):
     phase: str           # ramp_in | gait | switch | ramp_out | holding
     gait_name: str       # the gait being entered, run or left ('' when holding)
     cycle: int           # completed cycles of the current gait (0 outside the gait)
-
-
-class PreparedGait(Gait):
-    """A gait retimed to ``period`` and with its loop scaled by ``scale`` about its centre.
-
-    The centre is the mean of the joint curve over one period, so scaling shrinks the loop where it
-    is in the shape space rather than pulling it towards zero. ``scale = 1`` and ``period = None``
-    reproduce the gait exactly.
-
-    Parameters
-    ----------
-    gait : Gait
-        The gait to run.
-    period : float or None
-        Duration of one cycle [s]; None keeps the gait's own period.
-    scale : float
-        Amplitude scale, positive.
-    """
-
-    def __init__(self, gait, period=None, scale=1.0):
-        if period is not None and not (np.isfinite(period) and period > 0):
-            raise ValueError(f'period must be a positive finite number of seconds, got {period!r}')
-        if not (np.isfinite(scale) and scale > 0):
-            raise ValueError(f'amplitude scale must be a positive finite number, got {scale!r}')
-        self.gait = gait
-        self.period = float(gait.period if period is None else period)
-        self.scale = float(scale)
-        self.name = gait.name
-        self._time_factor = gait.period / self.period
-        phase = np.linspace(0.0, gait.period, CHECK_SAMPLES - 1, endpoint=False)
-        self.centre = gait.evaluate(phase)[0].mean(axis=0)
-
-    def evaluate(self, t):
-        r, rdot, rddot = self.gait.evaluate(np.asarray(t, dtype=float) * self._time_factor)
-        s, k = self.scale, self._time_factor
-        return self.centre + s * (r - self.centre), s * k * rdot, s * k * k * rddot
 
 
 class _Segment:
@@ -285,7 +247,7 @@ class SetpointScheduler:
         t : float
             Time of the request [s]; the new plan applies from ``t`` on.
         gait : Gait
-            The gait (already retimed and scaled, e.g. a :class:`PreparedGait`).
+            The gait, already retimed and scaled (``Gait.with_period``, ``Gait.with_amplitude``).
         cycles : int
             Number of periods, 0 = until stopped.
         measured : array_like, shape (2,), optional

@@ -11,7 +11,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, JointLimits, PreparedGait, SetpointScheduler
+from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, JointLimits, SetpointScheduler
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            SETPOINT_QOS, JointMessageError, Param, Rejections, ValidatedParameters,
                                            build_model, diagnostic_status, finite_list, match_joints,
@@ -58,7 +58,9 @@ def load_gait(values):
             gait = get_gait(values['gait'])
         except KeyError as error:
             raise ValueError(error.args[0] if error.args else str(error)) from None
-    return PreparedGait(gait, period=values['period'] or None, scale=values['amplitude_scale'])
+    if values['period']:
+        gait = gait.with_period(values['period'])
+    return gait.with_amplitude(values['amplitude_scale']) if values['amplitude_scale'] != 1.0 else gait
 
 
 def singular_margin_check(model, minimum):
