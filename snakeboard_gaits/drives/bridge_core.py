@@ -32,7 +32,7 @@ import numpy as np
 
 from snakeboard_gaits.drives import cia402, odrive
 from snakeboard_gaits.drives.bus import BusLoad, BusPort, describe_error_frame, is_fault
-from snakeboard_gaits.drives.interface import Command, DriveNotAnswering
+from snakeboard_gaits.drives.interface import Command
 
 PROTOCOL_CLASSES = {'cia402': cia402.Cia402Protocol, 'odrive': odrive.ODriveProtocol}
 
@@ -171,7 +171,6 @@ class BridgeCore:
         self._deadline = None
         self._next_heartbeat = -math.inf
         self._watch_from = None   # staleness counts for stamps since then, and for all after a grace
-        self._ticks = 0
 
     # ---- life cycle -------------------------------------------------------------------------------
 
@@ -356,7 +355,6 @@ class BridgeCore:
             if self.state is State.CLOSED:
                 return
             now = self.clock()
-            self._ticks += 1
             if self._bus_broken:
                 self._try_reopen(now)
                 return

@@ -170,8 +170,10 @@ class SimCia402Drive:
         if disable_voltage:
             self.state = State402.SWITCH_ON_DISABLED
         elif quick_stop:
-            self.state = State402.QUICK_STOP_ACTIVE if s is State402.OPERATION_ENABLED \
-                else State402.SWITCH_ON_DISABLED if s is not State402.QUICK_STOP_ACTIVE else s
+            if s is State402.OPERATION_ENABLED:
+                self.state = State402.QUICK_STOP_ACTIVE
+            elif s is not State402.QUICK_STOP_ACTIVE:
+                self.state = State402.SWITCH_ON_DISABLED
         elif shutdown and s is not State402.QUICK_STOP_ACTIVE:
             self.state = State402.READY_TO_SWITCH_ON
         elif switch_on and s in (State402.READY_TO_SWITCH_ON, State402.OPERATION_ENABLED):
