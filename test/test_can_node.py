@@ -149,3 +149,10 @@ def test_configure_fails_and_names_the_missing_controller(harness):  # noqa: F81
     assert node._state_machine.current_state[0] == LifecycleState.PRIMARY_STATE_UNCONFIGURED
     response = harness.call(Trigger, '/can_bridge/estop')
     assert not response.success and 'not configured' in response.message
+
+
+def test_bad_parameters_refuse_configure(harness):  # noqa: F811
+    params = [Parameter('can.protocol', value='ethercat'), Parameter('can.interface', value='virtual')]
+    node = harness.add(CanBridgeNode(context=harness.context, parameter_overrides=params))
+    assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+    assert node.core is None

@@ -69,8 +69,8 @@ def status_line(sims):
     parts = []
     with sims.lock:
         for sim in sims.controllers:
-            state = getattr(sim, 'state', None) or getattr(sim, 'axis_state')
-            parts.append(f'{sim.joint}: {getattr(state, "value", state)} pos={sim.motor.position:.4f} rev '
+            state = sim.state.value if hasattr(sim, 'state') else sim.axis_state.name
+            parts.append(f'{sim.joint}: {state} pos={sim.motor.position:.4f} rev '
                          f'{"stopped" if sim.stopped else "driven"}')
     return 'motor_sim: ' + ' | '.join(parts)
 
