@@ -20,15 +20,12 @@ CONSOLE_SCRIPTS = [
     'plant_sim = snakeboard_gaits.nodes.plant_sim:main',
     'can_bridge_node = snakeboard_gaits.nodes.can_bridge:main',
     'motor_sim = snakeboard_gaits.tools.motor_sim:main',
-    'can_bridge_node = snakeboard_gaits.nodes.can_bridge:main',
-    'motor_sim = snakeboard_gaits.tools.motor_sim:main',
 ]
 
 setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'benchmarks']),
-    package_data={'snakeboard_gaits.drives': ['data/*.eds']},
     package_data={'snakeboard_gaits.drives': ['data/*.eds']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),

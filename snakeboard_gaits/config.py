@@ -17,13 +17,10 @@ def share_dir():
     """The package's share directory: the ament index on a ROS install, else the venv's
     ``share/snakeboard_gaits`` (pip data files), else the source tree."""
     try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-        try:
-            return Path(get_package_share_directory(PACKAGE))
-        except PackageNotFoundError:
-            pass
-    except ImportError:
-        pass
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory(PACKAGE))
+    except (ImportError, LookupError, OSError):
+        pass        # no ament index (no ROS environment sourced, or not installed in it)
     for candidate in (Path(sys.prefix) / 'share' / PACKAGE, Path(__file__).resolve().parents[1]):
         if (candidate / 'config' / 'robot.yaml').is_file():
             return candidate

@@ -1,5 +1,6 @@
 """Command-line pieces the analysis tools share: choosing a model and a gait."""
 import argparse
+import sys
 
 from ..config import load_parameters, model_from_parameters
 from ..gaits import ExpressionGait, get_gait
@@ -67,7 +68,8 @@ def run(main):
     try:
         return main()
     except ValueError as err:
-        raise SystemExit(f'error: {err}') from None
+        print(f'error: {err}', file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):

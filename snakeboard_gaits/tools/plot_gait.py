@@ -59,14 +59,17 @@ def _draw_board(ax, model, pose, r, colour):
         ax.plot(*line, '-', color=colour, lw=4, solid_capstyle='butt')
 
 
-def _map_panel(ax, maps, values, title, gait_r=None):
+def _map_panel(ax, maps, values, title, gait_r=None, signed=True):
+    """A map with a symmetric diverging scale clipped at the 98th percentile (the functions blow up
+    near the singular set), or a sequential one for unsigned quantities."""
     finite = values[np.isfinite(values)]
     limit = np.percentile(np.abs(finite), 98) if finite.size else 1.0
     extent = (maps.phi1[0], maps.phi1[-1], maps.phi2[0], maps.phi2[-1])
-    cmap = plt.get_cmap('RdBu_r').copy()
+    cmap = plt.get_cmap('RdBu_r' if signed else 'viridis').copy()
     cmap.set_bad('0.6')                 # singular points: grey, never a made-up colour
+    scale = dict(vmin=-limit, vmax=limit) if signed else {}
     image = ax.imshow(np.ma.masked_invalid(values), origin='lower', extent=extent, cmap=cmap,
-                      vmin=-limit, vmax=limit, aspect='auto')
+                      aspect='auto', **scale)
     if gait_r is not None:
         ax.plot(gait_r[:, 0], gait_r[:, 1], 'k-', lw=1.5)
         ax.annotate('', xy=gait_r[len(gait_r) // 8], xytext=gait_r[len(gait_r) // 8 - 2],
@@ -135,7 +138,7 @@ def plot_maps(model, path, grid=201, extent=np.pi):
     _map_panel(axes[2, 0], maps, np.sign(maps.discriminant),
                r'sign of the discriminant of $\Sigma$ (+: two $\dot\rho = 0$ directions)')
     _map_panel(axes[2, 1], maps, np.log10(maps.margin + 1e-16) * np.where(maps.singular, np.nan, 1),
-               'log10 distance to the singular set (grey: singular)')
+               'log10 distance to the singular set (grey: singular)', signed=False)
     axes[2, 2].axis('off')
     params = ', '.join(f'{k}={v:g}' for k, v in model.params.items())
     fig.suptitle(f'{model.system.upper()} maps ({params})', fontsize=11)
