@@ -7,11 +7,11 @@ Times are medians over repeats after a warm-up (numba compiles on first use).
 import time
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from snakeboard_gaits.estimation import ReducedEstimator
 from snakeboard_gaits.gaits.base import SinusoidGait
-from snakeboard_gaits.mechanics import make_model, se2, simulate
+from snakeboard_gaits.mechanics import make_model, simulate
+from snakeboard_gaits.mechanics.simulate import integrate_ode
 from snakeboard_gaits.mechanics.maps import model_maps
 
 PI = np.pi
@@ -29,17 +29,6 @@ def median_time(fn, repeats=7, number=1):
     return float(np.median(samples))
 
 
-def reference_pose(model, gait):
-    def rhs(t, y):
-        r, rdot, _ = gait.evaluate(np.array([t]))
-        pt = model.evaluate(r)
-        xi = -pt.A[0] @ rdot[0] + pt.G[0] * y[0]
-        rho_dot = rdot[0] @ pt.Sigma[0] @ rdot[0] + (pt.beta[0] @ rdot[0]) * y[0]
-        return np.concatenate([[rho_dot], se2.body_to_global(y[3], xi)])
-    return solve_ivp(rhs, (0, gait.period), np.zeros(4), method='DOP853', rtol=1e-13,
-                     atol=1e-14).y[1:, -1]
-
-
 def main():
     vis = make_model('vis', m=1, j=1, R=1, H=1)
     os_model = make_model('os', M=1, H=1, Jr=0.1, Jw=0.01)
@@ -52,14 +41,14 @@ def main():
     print(f'  OS general reduction                {median_time(lambda: os_model.evaluate(r1), number=100) * 1e6:8.2f} us')
 
     print('one period of KD_VS_1 (m = R = H = j = 1), final pose:')
-    ref = reference_pose(vis, KD_VS_1)
+    ref = integrate_ode(vis, KD_VS_1, rtol=1e-13, atol=1e-14)[0]
     for tol in (1e-9, 1e-10, 1e-12):
         res = simulate(vis, KD_VS_1, tol=tol)
         wall = median_time(lambda: simulate(vis, KD_VS_1, tol=tol), number=20)
         print(f'  tol {tol:.0e}: {wall * 1e3:7.3f} ms, {res.t.size:4d} nodes, error vs DOP853 '
               f'rtol 1e-13: {np.max(np.abs(res.final_pose - ref)):.1e}')
-    reference_wall = median_time(lambda: reference_pose(vis, KD_VS_1), repeats=3)
-    print(f'  adaptive DOP853 on the same reduced model, general path: {reference_wall * 1e3:.1f} ms')
+    reference_wall = median_time(lambda: integrate_ode(vis, KD_VS_1, rtol=1e-9, atol=1e-9), repeats=3)
+    print(f'  adaptive DOP853 at 1e-9 on the same reduced model, general path: {reference_wall * 1e3:.1f} ms')
 
     for name, model in (('VIS', vis), ('OS', os_model)):
         wall = median_time(lambda: model_maps(model, n=201), repeats=5)

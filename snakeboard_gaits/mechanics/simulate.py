@@ -9,6 +9,7 @@ until the estimated error is below the tolerance.
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.integrate import solve_ivp
 
 from . import quadrature
 from .se2 import body_to_global
@@ -157,3 +158,17 @@ def simulate(model, gait, cycles=1, t_end=None, tol=1e-10, rho0=0.0, pose0=(0.0,
         start += length
     series = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
     return SimulationResult(**series, segments=segments)
+
+
+def integrate_ode(model, gait, cycles=1, rtol=1e-12, atol=1e-13):
+    """The same motion by an adaptive ODE solver (DOP853) on (rho, x, y, theta) with the general
+    reduction: an independent, slow check of :func:`simulate`. Returns (final pose, final rho)."""
+    def rhs(t, y):
+        r, rdot, _ = gait.evaluate(np.array([t]))
+        pt = model.evaluate(r)
+        xi = -pt.A[0] @ rdot[0] + pt.G[0] * y[0]
+        rho_dot = rdot[0] @ pt.Sigma[0] @ rdot[0] + (pt.beta[0] @ rdot[0]) * y[0]
+        return np.concatenate([[rho_dot], body_to_global(y[3], xi)])
+    sol = solve_ivp(rhs, (0.0, cycles * gait.period), np.zeros(4), method='DOP853', rtol=rtol,
+                    atol=atol)
+    return sol.y[1:, -1], sol.y[0, -1]
