@@ -314,20 +314,25 @@ def run(node_class, args=None):
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.parse_args(remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
+    node = None
     try:
-        node = node_class()
-    except ValueError as error:
-        print(f'{parser.prog}: {error}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
+        try:
+            node = node_class()
+        except ValueError as error:
+            print(f'{parser.prog}: {error}', file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM while starting up (imports and model set-up take seconds): a clean exit
     finally:
-        node.close()
-        node.destroy_node()
+        if node is not None:
+            node.close()
+            node.destroy_node()
         rclpy.try_shutdown()
     return 0
