@@ -228,3 +228,18 @@ def test_named_gait_retimed_and_scaled_equals_the_library_at_the_stamps(harness)
     full = get_gait('KD_VS_1').with_period(3.0).evaluate(tau[in_gait])[0]
     assert np.ptp(full[:, 0]) > 1.9 * np.ptp(r[in_gait][:, 0])             # the loop really is halved
     assert_no_jump(stamps, r, v)
+
+
+def test_bad_measured_joints_are_rejected_and_never_used(harness):
+    generator = make_generator(harness, home=[0.1, -0.1])
+    measured = harness.node.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+    setpoints = harness.collect(JointState, 'joint_setpoints')
+    harness.wait_for_subscribers(measured)
+    harness.wait_for_subscribers(generator._publisher)
+    measured.publish(JointState(name=['front_joint', 'rear_joint'], position=[float('nan'), 0.5]))
+    measured.publish(JointState(name=['front_joint'], position=[0.5]))
+    wait_until(lambda: sum(generator._rejections.counts.values()) == 2, what='both rejections')
+    assert generator._rejections.counts == {'non-finite': 1, 'missing joints': 1}
+    assert harness.call(Trigger, '/gait_generator/start').success
+    wait_until(lambda: len(setpoints) > 0, what='setpoints')
+    np.testing.assert_allclose(as_arrays(setpoints[:1])[1][0], [0.1, -0.1], atol=5e-3)   # from home
