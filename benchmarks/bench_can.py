@@ -4,12 +4,13 @@ Per protocol and control rate (200, 500, 1000 Hz) it runs, in separate processes
 python-can-remote (127.0.0.1): can_bridge_node, motor_sim and this script (setpoint publisher,
 joint_states subscriber, bus observer). Printed:
 
-- setpoint -> frame: ``joint_setpoints`` published -> the first frame carrying that position seen by
-  the observer (includes the wait for the next control tick and the relay, ~0.2 ms);
+- setpoint -> frame: ``joint_setpoints`` published -> the first frame carrying (at least) that
+  position seen by the observer (includes the wait for the next control tick and the relay);
 - feedback -> joint_states: a feedback frame seen by the observer -> the ``joint_states`` message
   with its position received here (includes the wait for the 100 Hz joint_states timer);
 - bus load: frames/s and % of the bit rate, counted on the observer (bits with worst-case stuffing),
-  and the same computed exactly from the lockstep simulation;
+  by the bridge itself (its /diagnostics), and computed exactly from the lockstep simulation (what
+  the protocol needs at that rate when every tick is on time);
 - CPU per process (user + system time / wall time) of the bridge, motor_sim and the relay server.
 
 Usage: ``.venv/bin/python benchmarks/bench_can.py [--seconds 4] [--rates 200 500 1000]``.
@@ -31,6 +32,7 @@ import can  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 import yaml  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
@@ -42,7 +44,9 @@ from snakeboard_gaits.nodes.common import JOINT_STATE_QOS, SETPOINT_QOS  # noqa:
 
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-STEP = 1e-3          # rad between consecutive benchmark setpoints (8 encoder counts through the belt)
+# The setpoints ramp up by STEP per message (8 encoder counts through the belt) with the matching
+# velocity feed-forward, slow enough (0.14 rad/s) for the slew limiter to pass them through unchanged.
+STEP = 1e-3
 PUBLISH_PERIOD = 0.0073   # s; not a multiple of any control period, so every tick phase is sampled
 
 
@@ -92,6 +96,8 @@ class Probe:
         self.node.create_subscription(JointState, 'joint_states',
                                       lambda m: self.states.append((time.monotonic(), m.position[0])),
                                       JOINT_STATE_QOS)
+        self.bridge_rates = []
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.executor = MultiThreadedExecutor(num_threads=2)
         self.executor.add_node(self.node)
         threading.Thread(target=self.executor.spin, daemon=True).start()
@@ -100,6 +106,12 @@ class Probe:
         self._stop = threading.Event()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name == 'can_bridge':
+                values = {kv.key: kv.value for kv in status.values}
+                self.bridge_rates.append((time.monotonic(), float(values['frames_per_s'])))
 
     def _read(self):
         while not self._stop.is_set():
@@ -160,9 +172,9 @@ def measure(protocol, rate, seconds, url, workdir):
         k = 0
         while time.monotonic() - start < seconds:
             k += 1
-            position = (k % 400) * STEP if (k // 400) % 2 == 0 else (400 - k % 400) * STEP
-            published.append((time.monotonic(), position))
-            probe.publisher.publish(JointState(name=['front_joint', 'rear_joint'], position=[position, 0.0]))
+            published.append((time.monotonic(), k * STEP))
+            probe.publisher.publish(JointState(name=['front_joint', 'rear_joint'], position=[k * STEP, 0.0],
+                                               velocity=[STEP / PUBLISH_PERIOD, 0.0]))
             time.sleep(PUBLISH_PERIOD)
         wall = time.monotonic() - start
         cpu = {name: (cpu_seconds(p.pid) - cpu0[name]) / wall for name, p in
@@ -174,7 +186,7 @@ def measure(protocol, rate, seconds, url, workdir):
         feedback_frames = [(t, v) for t, d in decoded if d and d[0] == 'feedback' for v in [d[1]]]
         to_frame = []
         for t_pub, value in published[1:-1]:
-            hit = next((t for t, v in setpoint_frames if t >= t_pub and abs(v - value) < STEP / 4), None)
+            hit = next((t for t, v in setpoint_frames if t >= t_pub and v >= value - STEP / 4), None)
             if hit is not None:
                 to_frame.append(hit - t_pub)
         to_state = []
@@ -183,12 +195,14 @@ def measure(protocol, rate, seconds, url, workdir):
             if source and start <= t_state <= start + wall:
                 to_state.append(t_state - source[-1])
         bits = sum(frame_bits(m) for _, m in frames)
+        counted = [r for t, r in probe.bridge_rates if start + 1.0 <= t <= start + wall]
         exact_frames, exact_percent = lockstep_load(protocol, rate)
         return [f'{protocol:6s} {rate:4d} Hz  setpoint->frame        {percentiles(to_frame)}',
                 f'{protocol:6s} {rate:4d} Hz  feedback->joint_states {percentiles(to_state)}',
                 f'{protocol:6s} {rate:4d} Hz  bus load observed {len(frames) / wall:7.0f} frames/s '
                 f'{100 * bits / wall / config.bus["bitrate"]:5.1f} %   simulated exactly {exact_frames:7.0f} '
-                f'frames/s {exact_percent:5.1f} % of {config.bus["bitrate"] / 1e6:g} Mbit/s',
+                f'frames/s {exact_percent:5.1f} % of {config.bus["bitrate"] / 1e6:g} Mbit/s; counted by the '
+                f'bridge {np.mean(counted) if counted else float("nan"):7.0f} frames/s',
                 f'{protocol:6s} {rate:4d} Hz  CPU ' + '  '.join(f'{n} {100 * c:5.1f} %' for n, c in cpu.items())]
     finally:
         probe.close()
