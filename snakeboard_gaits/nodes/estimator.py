@@ -261,19 +261,15 @@ class Estimator(Node):
         """Publish measured - predicted for every pending measured pose the prediction has reached."""
         if not self._history:
             return
-        times = None
         while self._pending_measured:
             stamp, (xm, ym, thm) = self._pending_measured[0]
             t = (stamp - self._epoch_ns) * 1e-9
             if t > self._history[-1][0]:
                 return                                 # the prediction has not reached it yet
             self._pending_measured.popleft()
-            if t < self._history[0][0]:
+            predicted = self._predicted_at(t)
+            if predicted is None:
                 continue                               # older than the kept prediction
-            if times is None:
-                history = np.array(self._history)
-                times = history[:, 0]
-            predicted = [np.interp(t, times, history[:, k]) for k in (1, 2, 3)]
             dx, dy, dtheta = xm - predicted[0], ym - predicted[1], wrap(thm - predicted[2])
             self._errors.add(dx, dy, dtheta)
             error = PoseStamped()
@@ -282,6 +278,21 @@ class Estimator(Node):
             error.pose.position.x, error.pose.position.y = dx, dy
             yaw_to_quaternion(dtheta, error.pose.orientation)
             self._error_pub.publish(error)
+
+    def _predicted_at(self, t):
+        """The predicted (x, y, theta) at core time ``t``, linear between kept samples, or None.
+
+        Searched from the newest sample back: measured poses lag the prediction by their latency only.
+        """
+        later = None
+        for sample in reversed(self._history):
+            if sample[0] <= t:
+                if later is None or later[0] == sample[0]:
+                    return sample[1:]
+                w = (t - sample[0]) / (later[0] - sample[0])
+                return tuple(a + w * (b - a) for a, b in zip(sample[1:], later[1:]))
+            later = sample
+        return None
 
     def _publish_diagnostics(self):
         now = self.get_clock().now().nanoseconds
