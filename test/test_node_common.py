@@ -4,8 +4,8 @@ import math
 import pytest
 from sensor_msgs.msg import JointState
 
-from snakeboard_gaits.nodes.common import (JointMessageError, finite_list, joint_name_list, joint_sample,
-                                           match_joints, number, one_of)
+from snakeboard_gaits.nodes.common import (JointMessageError, finite_list, integer, joint_name_list,
+                                           joint_sample, match_joints, number, one_of)
 
 NAMES = ['front_joint', 'rear_joint']
 
@@ -45,6 +45,10 @@ def test_unstamped_sample_is_refused_and_stamp_is_exact():
 
 def test_parameter_checks():
     assert number(3) == 3.0 and isinstance(number(3), float)
+    assert integer(2.0) == 2 and isinstance(integer(2.0), int)
+    for bad in (2.5, True, '2'):
+        with pytest.raises(TypeError):
+            integer(bad)
     for bad in (True, '1.0', None):
         with pytest.raises(TypeError):
             number(bad)

@@ -153,6 +153,13 @@ def number(value):
     return float(value)
 
 
+def integer(value):
+    """Convert an int (or an integral float) parameter value to int; refuse anything else."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
+        raise TypeError(f'expected an integer, got {value!r}')
+    return int(value)
+
+
 def number_list(value):
     """Convert a list of ints/floats to a list of float; refuse anything else."""
     return [number(v) for v in value]

@@ -21,7 +21,7 @@ from std_srvs.srv import Trigger
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            MEASURED_POSE_QOS, PATH_QOS, POSE_QOS, JointMessageError, Param,
                                            Rejections, ValidatedParameters, build_model, diagnostic_status,
-                                           finite_list, joint_sample, non_negative, number, number_list,
+                                           finite_list, integer, joint_sample, non_negative, number, number_list,
                                            positive, run, stamp_ns)
 
 INTERNAL_NAMES = ('rho', 'p',
@@ -51,7 +51,7 @@ ESTIMATOR_PARAMETERS = [
           non_negative, number),
     Param('path_period', 0.1, 'Measurement time between two poses of predicted_path [s] (published '
           f'every {PATH_PUBLISH_PERIOD:g} s)', positive, number),
-    Param('path_length', 1000, 'Most poses kept in predicted_path', whole(2), int),
+    Param('path_length', 1000, 'Most poses kept in predicted_path', whole(2), integer),
     Param('odom_frame', 'odom', 'Frame of the prediction and of measured_pose (REP 105)'),
     Param('base_frame', 'base_link', 'Body frame: middle of the centre link, x along it'),
 ]

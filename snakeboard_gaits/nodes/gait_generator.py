@@ -14,8 +14,8 @@ from std_srvs.srv import Trigger
 from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, JointLimits, SetpointScheduler
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            SETPOINT_QOS, JointMessageError, Param, Rejections, ValidatedParameters,
-                                           build_model, diagnostic_status, finite_list, match_joints,
-                                           non_negative, number, number_list, positive, run)
+                                           build_model, diagnostic_status, finite_list, integer,
+                                           match_joints, non_negative, number, number_list, positive, run)
 
 GENERATOR_PARAMETERS = [
     Param('gait', 'KD_VS_1', 'Name of a gait of the library (ignored when phi1 and phi2 are set)'),
@@ -24,7 +24,7 @@ GENERATOR_PARAMETERS = [
     Param('expression_period', 2.0 * np.pi, 'Period of the phi1/phi2 expressions in t [s]', positive, number),
     Param('period', 0.0, 'Duration of one cycle [s]; 0 keeps the gait\'s own period', non_negative, number),
     Param('cycles', 0, 'Cycles to run, then ramp home; 0 = until ~/stop',
-          lambda v: None if v >= 0 else f'must be >= 0, got {v}', int),
+          lambda v: None if v >= 0 else f'must be >= 0, got {v}', integer),
     Param('amplitude_scale', 1.0, 'Scale of the gait loop about its centre', positive, number),
     Param('ramp_time', 2.0, 'Preferred duration of every blend (start, switch, stop) [s]', positive, number),
     Param('home', [0.0, 0.0], 'Joint positions a stop returns to [rad]', finite_list(2), number_list),
