@@ -156,11 +156,16 @@ def test_decimated_output_integrates_every_sample_in_batches(harness, offline):
     stream = samples(200)
     for k, (stamp, r, rdot) in enumerate(stream):
         feeder.send(joint_state(stamp, r, rdot), output=k % 5 == 0)
-    last = feeder.finish()
-    stamps = np.array([stamp_of(m) for m in feeder.poses])
+    feeder.finish()
+    decimated = feeder.poses[:feeder.expected]
+    stamps = np.array([stamp_of(m) for m in decimated])
     assert np.all(np.diff(stamps) == 25_000_000) and len(stamps) == (len(stream) - 1) // 5 + 1
-    np.testing.assert_allclose(pose_of(last), offline.at((stamps[-1] - T0_NS) * 1e-9)['pose'][0],
+    np.testing.assert_allclose(pose_of(decimated[-1]), offline.at((stamps[-1] - T0_NS) * 1e-9)['pose'][0],
                                atol=TOLERANCE_200HZ)
+    # the stream pauses: the samples held back since the last prediction are published too
+    assert (len(stream) - 1) % 5 != 0
+    wait_until(lambda: stamp_of(feeder.poses[-1]) == stream[-1][0], what='the held-back samples')
+    assert_final_pose(feeder.poses[-1], offline, TOLERANCE_200HZ)
 
 
 def test_bad_samples_are_rejected_counted_and_never_integrated(harness, offline):

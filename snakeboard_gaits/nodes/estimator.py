@@ -8,12 +8,14 @@ on `measured_pose` the prediction starts at (and `~/reset` returns to) the measu
 `pose_error` is measured minus predicted, in the odom frame, at the measured pose's stamp.
 """
 import math
+import time
 from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -57,6 +59,8 @@ ESTIMATOR_PARAMETERS = [
 ]
 # Changing these restarts the prediction (a new model or gap threshold).
 RESTART_PARAMETERS = ('system', 'm', 'j', 'R', 'H', 'm0', 'j0', 'M', 'Jr', 'Jw', 'max_gap')
+# A stream paused this long [s, wall time] gets its held-back samples published.
+IDLE_FLUSH = 0.2
 # Predicted poses kept to compare with motion-capture samples stamped in the past.
 HISTORY = 4000
 PENDING_MEASUREMENTS = 1000
@@ -126,6 +130,8 @@ class Estimator(Node):
         self._path = deque(maxlen=self.params['path_length'])
         self._rejections = Rejections(self.get_logger(), 'joint_states sample')
         self._accepted_since_report = 0
+        self._unpublished = False              # accepted samples not yet in a published prediction
+        self._last_arrival = 0.0               # monotonic time of the newest accepted sample
         self._last_report_ns = self.get_clock().now().nanoseconds
         self._apply(self.params.values)
         self._pose_pub = self.create_publisher(PoseStamped, 'predicted_pose', POSE_QOS)
@@ -138,6 +144,7 @@ class Estimator(Node):
         self.create_subscription(PoseStamped, 'measured_pose', self._on_measured_pose, MEASURED_POSE_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(IDLE_FLUSH, self._flush_when_idle, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # --- configuration ---------------------------------------------------------------------------
     def _apply(self, values):
@@ -196,8 +203,16 @@ class Estimator(Node):
             self._rejections.add(reason, count=False)          # the core counts its own
             return
         self._accepted_since_report += 1
+        self._last_arrival = time.monotonic()
         if due(self._published_t, t, self.params['publish_period']):
             self._published_t = t
+            self._update()
+        else:
+            self._unpublished = True
+
+    def _flush_when_idle(self):
+        """Publish samples held back by publish_period once the stream pauses (e.g. its last ones)."""
+        if self._unpublished and time.monotonic() - self._last_arrival >= IDLE_FLUSH:
             self._update()
 
     def _start(self, stamp):
@@ -223,6 +238,7 @@ class Estimator(Node):
     # --- output ----------------------------------------------------------------------------------
     def _update(self):
         """Integrate what was pushed and publish the prediction at the last accepted sample's stamp."""
+        self._unpublished = False
         track = self._core.flush()
         state = self._core.state
         stamp = self._to_stamp(state.t)
