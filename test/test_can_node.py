@@ -114,6 +114,11 @@ def test_setpoints_in_joint_states_out_estop_recover(harness, simulated):  # noq
     wait_until(lambda: (s := bridge_status(diagnostics)) is not None and value_of(s, 'state') == 'estop',
                10.0, what='diagnostics reporting the estop')
     assert bridge_status(diagnostics).level == DiagnosticStatus.WARN
+    drives = {status.name: status for status in diagnostics[-1].status if status.name != 'can_bridge'}
+    assert set(drives) == {'can_bridge: front_joint', 'can_bridge: rear_joint'}
+    assert [value_of(drives[f'can_bridge: {j}'], 'node_id') for j in JOINTS] == ['1', '2']
+    assert all(float(value_of(d, 'feedback_age_ms')) < 1000 for d in drives.values())
+    assert float(value_of(bridge_status(diagnostics), 'frames_per_s')) > 0
 
     response = harness.call(Trigger, '/can_bridge/recover')
     assert response.success, response.message
