@@ -15,6 +15,7 @@ CONSOLE_SCRIPTS = [
     'record_experiment = snakeboard_gaits.tools.record_experiment:main',
     'analyze_experiment = snakeboard_gaits.tools.analyze_experiment:main',
     'identify_model = snakeboard_gaits.tools.identify_model:main',
+    'run_experiment = snakeboard_gaits.tools.run_experiment:main',
     'gait_generator = snakeboard_gaits.nodes.gait_generator:main',
     'estimator = snakeboard_gaits.nodes.estimator:main',
     'plant_sim = snakeboard_gaits.nodes.plant_sim:main',

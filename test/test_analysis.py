@@ -27,15 +27,15 @@ def sampled(gait, cycles, rate):
     return t, r, rdot
 
 
-def test_batch_prediction_converges_to_the_spectral_simulation_at_fourth_order():
+def test_offline_estimator_converges_to_the_spectral_simulation_at_fourth_order():
     # The middle link's mass makes beta nonzero: the rho equation's linear term is exercised too.
     model = model_from_config(ROBOT)
     exact = simulate(model, GAIT, cycles=2)
     errors = []
     for rate in (6.25, 12.5, 25.0):
         t, r, rdot = sampled(GAIT, 2, rate)
-        errors.append(np.abs(predict(model, t, r, rdot).pose[-1] - exact.final_pose).max())
-    # Hermite joints + Simpson: halving the step divides the error by about 16.
+        errors.append(np.abs(predict(model, t, r, rdot, max_gap=1.0).pose[-1] - exact.final_pose).max())
+    # Cubic Hermite joints between samples: halving the step divides the error by about 16.
     assert 10.0 < errors[0] / errors[1] < 24.0 and 10.0 < errors[1] / errors[2] < 24.0
     prediction = predict(model, *sampled(GAIT, 2, 100.0))
     reference = exact.at(prediction.t)
@@ -51,6 +51,20 @@ def test_group_helpers_invert_and_compose():
     g, h = rng.normal(size=(2, 5, 3))
     assert np.allclose(compose_batch(g, inverse_batch(g)), 0.0, atol=1e-12)
     assert np.allclose(compose_batch(inverse_batch(g), compose_batch(g, h)), h)
+
+
+def test_gaps_longer_than_max_gap_are_not_integrated():
+    model = model_from_config(ROBOT)
+    t, r, rdot = sampled(GAIT, 1, 100.0)
+    keep = (t < 1.0) | (t > 1.5)                     # half a second without joint states
+    prediction = predict(model, t[keep], r[keep], rdot[keep], max_gap=0.1)
+    assert prediction.rejected == {'rejected_gap': 1}
+    before = prediction.t <= 1.0
+    # Up to the gap exactly the uninterrupted run; across it the pose stands still.
+    full = predict(model, t, r, rdot, max_gap=0.1)
+    assert np.allclose(prediction.pose[before], full.pose[:before.sum()])
+    after = np.flatnonzero(prediction.t > 1.5)
+    assert np.allclose(prediction.pose[after[0]], prediction.pose[before][-1], atol=0.02)
 
 
 def test_cycle_boundaries_only_complete_cycles():

@@ -4,9 +4,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .experiment import (PoseSeries, align_at_start, joint_tracking, joint_velocities, pose_errors,
+from .experiment import (PoseSeries, align_at_start, joint_tracking, pose_errors,
                          relative_displacements)
-from .prediction import predict
+from .prediction import DEFAULT_MAX_GAP, predict
 
 
 @dataclass
@@ -15,7 +15,7 @@ class Analysis:
 
     Attributes
     ----------
-    prediction : Prediction          offline reduced-model run on the recorded joints (odom frame).
+    prediction : Prediction          the estimator re-run on the recorded joints (odom frame).
     predicted : PoseSeries           the same poses, aligned with the measurement at ``start``.
     start, period : float            gait start [s] and period [s]; ``boundaries`` the cycle ends.
     predicted_cycles, measured_cycles : (K, 3) displacement per cycle in the frame at its start.
@@ -30,6 +30,7 @@ class Analysis:
     boundaries: np.ndarray
     predicted_cycles: np.ndarray
     measured_cycles: np.ndarray = None
+    online_cycles: np.ndarray = None
     errors: dict = None
     tracking: dict = None
 
@@ -52,10 +53,16 @@ def analyze(experiment, model, period=None, start=None, joint_offsets=(0.0, 0.0)
     period : float, optional
         Gait period [s]; default ``metadata['gait']['period']``.
     start : float, optional
-        Time of the first cycle's start [s from the first joint state]; default
+        Time of the first cycle's start [s from the first joint state]; default the gait start the
+        bag records (metadata ``gait.start_ns`` or the gait generator's diagnostics), else
         ``metadata['gait']['start']``, else the first setpoint, else 0.
     joint_offsets : (2,) rad
         Added to the recorded joint angles (encoder zero offsets).
+
+    Notes
+    -----
+    Gaps between joint states longer than the estimator's ``max_gap`` (metadata ``estimator``, else
+    0.1 s) are not integrated across, as online.
 
     Returns
     -------
@@ -66,15 +73,20 @@ def analyze(experiment, model, period=None, start=None, joint_offsets=(0.0, 0.0)
     if period is None:
         raise ValueError('gait period unknown: not in the experiment metadata, pass it explicitly')
     if start is None:
+        start = experiment.gait_start
+    if start is None:
         start = gait.get('start', experiment.setpoints.t[0] if experiment.setpoints else 0.0)
     joints = experiment.joints
-    prediction = predict(model, joints.t, joints.r + np.asarray(joint_offsets),
-                         joint_velocities(joints))
+    max_gap = float(experiment.metadata.get('estimator', {}).get('max_gap', DEFAULT_MAX_GAP))
+    prediction = predict(model, joints.t, joints.r + np.asarray(joint_offsets), joints.rdot,
+                         max_gap=max_gap)
     predicted = PoseSeries(prediction.t, prediction.pose)
     measured = experiment.measured
     t_end = joints.t[-1] if measured is None else min(joints.t[-1], measured.t[-1])
     start = max(float(start), joints.t[0] if measured is None else max(joints.t[0], measured.t[0]))
     boundaries = cycle_boundaries(start, float(period), t_end)
+    if gait.get('cycles'):                     # after its cycles the gait ramps home: not a cycle
+        boundaries = boundaries[:int(gait['cycles']) + 1]
     result = Analysis(prediction=prediction, predicted=predicted, start=start, period=float(period),
                       boundaries=boundaries,
                       predicted_cycles=relative_displacements(predicted, boundaries))
@@ -82,6 +94,9 @@ def analyze(experiment, model, period=None, start=None, joint_offsets=(0.0, 0.0)
         result.predicted = align_at_start(predicted, measured, start)
         result.measured_cycles = relative_displacements(measured, boundaries)
         result.errors = pose_errors(result.predicted, measured, start)
+    online = experiment.predicted_online
+    if online is not None and online.t[0] <= boundaries[0] and online.t[-1] >= boundaries[-1]:
+        result.online_cycles = relative_displacements(online, boundaries)
     if experiment.setpoints is not None and len(experiment.setpoints.t) > 1:
         result.tracking = joint_tracking(joints, experiment.setpoints)
     return result

@@ -32,7 +32,10 @@ class JointSeries:
 
 @dataclass
 class Experiment:
-    """Everything the analysis needs from one bag; times in seconds from ``t0_ns`` (first joint state)."""
+    """Everything the analysis needs from one bag; times in seconds from ``t0_ns`` (first joint state).
+
+    ``gait_start`` is when the gait's phase 0 was entered (None if the bag does not say).
+    """
 
     joints: JointSeries
     setpoints: JointSeries = None
@@ -40,6 +43,20 @@ class Experiment:
     predicted_online: PoseSeries = None
     metadata: dict = field(default_factory=dict)
     t0_ns: int = 0
+    gait_start: float = None
+
+
+def _gait_start_ns(metadata, diagnostics):
+    """Stamp [ns] of the gait's phase 0: from the metadata, else the gait generator's diagnostics."""
+    stamp = metadata.get('gait', {}).get('start_ns')
+    if stamp:
+        return int(stamp)
+    for entry in reversed(diagnostics):
+        for status in entry.msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if values.get('gait_start_ns', '').isdigit():
+                return int(values['gait_start_ns'])
+    return None
 
 
 def _stamp_ns(entry):
@@ -96,19 +113,22 @@ def load_experiment(bag, joint_names=None):
     """
     metadata = read_experiment_metadata(bag)
     names = tuple(joint_names or metadata.get('robot', {}).get('joint_names') or DEFAULT_JOINT_NAMES)
-    topics = read_bag(bag, ['/joint_states', '/joint_setpoints', '/measured_pose', '/predicted_pose'])
+    topics = read_bag(bag, ['/joint_states', '/joint_setpoints', '/measured_pose', '/predicted_pose',
+                            '/diagnostics'])
     states = topics.get('/joint_states', [])
     if len(states) < 2:
         raise ValueError(f'{bag}: fewer than two /joint_states messages, nothing to analyse')
     t0_ns = min(_stamp_ns(e) for e in states)
     joints = _joint_series(sorted(states, key=_stamp_ns), names, t0_ns)
     setpoints = topics.get('/joint_setpoints')
+    start_ns = _gait_start_ns(metadata, topics.get('/diagnostics', []))
     return Experiment(
         joints=joints,
         setpoints=_joint_series(sorted(setpoints, key=_stamp_ns), names, t0_ns) if setpoints else None,
         measured=_pose_series(topics.get('/measured_pose', []), t0_ns),
         predicted_online=_pose_series(topics.get('/predicted_pose', []), t0_ns),
-        metadata=metadata, t0_ns=t0_ns)
+        metadata=metadata, t0_ns=t0_ns,
+        gait_start=None if start_ns is None else (start_ns - t0_ns) * 1e-9)
 
 
 def compose_batch(g, h):
@@ -183,12 +203,5 @@ def joint_tracking(joints, setpoints):
             'max': np.max(np.abs(error), axis=0)}
 
 
-def joint_velocities(joints):
-    """Recorded joint velocities, or central differences of the angles where none were recorded."""
-    if np.all(np.isfinite(joints.rdot)):
-        return joints.rdot
-    return np.gradient(joints.r, joints.t, axis=0)
-
-
-__all__ = ['Experiment', 'JointSeries', 'PoseSeries', 'align_at_start', 'compose_batch', 'inverse_batch', 'joint_tracking', 'joint_velocities',
-           'load_experiment', 'pose_errors', 'relative_displacements', 'yaw_of']
+__all__ = ['Experiment', 'JointSeries', 'PoseSeries', 'align_at_start', 'compose_batch', 'inverse_batch',
+           'joint_tracking', 'load_experiment', 'pose_errors', 'relative_displacements', 'yaw_of']

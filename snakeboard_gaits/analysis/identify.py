@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from snakeboard_gaits.mechanics import SingularConfigurationError, make_model
+from snakeboard_gaits.mechanics import make_model
 
-from .experiment import compose_batch, joint_velocities
-from .prediction import predict
+from .experiment import compose_batch
+from .prediction import DEFAULT_MAX_GAP, predict
 
 FITTED = ('j', 'm0', 'j0', 'offset1', 'offset2')
 OFFSET_BOUND = 0.5               # rad: a joint zero further off is a mounting error, not a fit result
@@ -61,7 +61,7 @@ def _usable(experiment):
     return experiment.measured.t[keep], experiment.measured.pose[keep]
 
 
-def identify(experiments, params, heading_length=None, max_nfev=2000):
+def identify(experiments, params, heading_length=None, max_gap=DEFAULT_MAX_GAP, max_nfev=2000):
     """Fit j, m0, j0 and the joint zero offsets to the measured poses of one or more experiments.
 
     Parameters
@@ -72,6 +72,8 @@ def identify(experiments, params, heading_length=None, max_nfev=2000):
         VIS model parameters (m, j, R, H, m0, j0); the fit starts from them.
     heading_length : float, optional
         Length [m] that converts heading residuals into position-like ones; default R + H.
+    max_gap : float
+        The estimator's longest integrated interval between joint samples [s].
     max_nfev : int
         Most residual evaluations of ``least_squares``.
 
@@ -86,13 +88,12 @@ def identify(experiments, params, heading_length=None, max_nfev=2000):
     data = []
     for experiment in experiments:
         t_meas, pose_meas = _usable(experiment)
-        data.append((experiment.joints.t, experiment.joints.r, joint_velocities(experiment.joints),
-                     t_meas, pose_meas))
+        data.append((experiment.joints.t, experiment.joints.r, experiment.joints.rdot, t_meas, pose_meas))
     n_fit = len(FITTED)
 
     def trajectories(x):
         model = make_model('vis', **{**params, 'j': x[0], 'm0': x[1], 'j0': x[2]})
-        return [predict(model, t, r + x[3:5], rdot) for t, r, rdot, _, _ in data]
+        return [predict(model, t, r + x[3:5], rdot, max_gap=max_gap) for t, r, rdot, _, _ in data]
 
     cache = {}
 
@@ -100,17 +101,10 @@ def identify(experiments, params, heading_length=None, max_nfev=2000):
         key = tuple(x[:n_fit])
         if key not in cache:
             cache.clear()                       # finite differences revisit only the newest point
-            try:
-                cache[key] = trajectories(x)
-            except SingularConfigurationError:
-                cache[key] = None
-        predictions = cache[key]
+            cache[key] = trajectories(x)
         out = []
         for e, (_, _, _, t_meas, pose_meas) in enumerate(data):
-            if predictions is None:             # shifted joints cross the singular set: huge cost
-                out.append(np.full(3 * len(t_meas), 1e3))
-                continue
-            prediction = predictions[e]
+            prediction = cache[key][e]
             predicted = np.stack([np.interp(t_meas, prediction.t, prediction.pose[:, k])
                                   for k in range(3)], axis=-1)
             start = x[n_fit + 3 * e:n_fit + 3 * e + 3]

@@ -107,7 +107,7 @@ class Recorder(Node):
         self._flusher = self.create_timer(self.bag.flush_period, self.bag.flush)
         self._discovery = self.create_timer(values['discovery_period'], self._subscribe_discovered)
         self._subscribe_discovered()
-        self.get_logger().info(f'recording {len(self._pending)} topics into {self.bag.path}')
+        self.get_logger().info(f'recording {len(values["topics"])} topics into {self.bag.path}')
 
     def _refuse_change(self, values):
         if values != self.params.values:

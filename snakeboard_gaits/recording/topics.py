@@ -10,6 +10,7 @@ EXPERIMENT_TOPICS = [
     ('/predicted_path', 'nav_msgs/msg/Path'),
     ('/estimator_internals', 'sensor_msgs/msg/JointState'),
     ('/measured_pose', 'geometry_msgs/msg/PoseStamped'),
+    ('/pose_error', 'geometry_msgs/msg/PoseStamped'),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
 ]
 

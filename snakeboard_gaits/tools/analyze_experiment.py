@@ -46,8 +46,8 @@ def analyze_bag(bag, robot=None, period=None, start=None, out=None):
 
     Returns
     -------
-    (Analysis, Path)
-        The analysis and the report path.
+    (Experiment, Analysis, Path)
+        The bag's contents, the analysis and the report path.
     """
     experiment = load_experiment(bag)
     robot = robot or experiment.metadata.get('robot')
@@ -57,7 +57,7 @@ def analyze_bag(bag, robot=None, period=None, start=None, out=None):
     analysis = analyze(experiment, model, period=period, start=start)
     report = write_report(Path(bag).name, experiment, analysis, model.params,
                           out or Path(bag) / 'analysis')
-    return analysis, report
+    return experiment, analysis, report
 
 
 def summary_line(name, analysis):
@@ -83,7 +83,7 @@ def main(argv=None):
     for bag in args.bags:
         out = Path(args.out) / Path(bag).name if args.out else None
         try:
-            analysis, report = analyze_bag(bag, robot, args.period, args.start, out)
+            _, analysis, report = analyze_bag(bag, robot, args.period, args.start, out)
         except (OSError, ValueError, KeyError, SingularConfigurationError) as err:
             print(f'analyze_experiment: {bag}: {err}', file=sys.stderr)
             status = 1

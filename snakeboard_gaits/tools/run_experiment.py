@@ -1,0 +1,414 @@
+"""run_experiment: run a gait on the simulated robot (or the real one), record it, compare, report.
+
+By default everything runs in this one process with one MultiThreadedExecutor and needs no hardware:
+gait generator, CAN bridge on a python-can ``virtual`` bus with both simulated controllers, the
+estimator, the digital twin (full dynamics, motion capture) and the recorder. The gait runs for
+--cycles cycles; then the bag is closed, analysed (analyze_experiment) and a summary printed.
+With --real-robot the bridge opens --can-interface/--can-channel instead and no simulation starts.
+"""
+import argparse
+import re
+import signal
+import sys
+import threading
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import can
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+
+from snakeboard_gaits.analysis import model_from_config
+from snakeboard_gaits.analysis.experiment import relative_displacements
+from snakeboard_gaits.drives.bridge_core import State
+from snakeboard_gaits.drives.config import BridgeConfig, load_parameters
+from snakeboard_gaits.drives.sim import SimControllers, SimRunner
+from snakeboard_gaits.estimation import ReducedEstimator
+from snakeboard_gaits.mechanics import PARAMETERS
+from snakeboard_gaits.nodes.can_bridge import CanBridgeNode
+from snakeboard_gaits.nodes.common import stamp_ns
+from snakeboard_gaits.nodes.estimator import Estimator
+from snakeboard_gaits.nodes.gait_generator import GaitGenerator, load_gait
+from snakeboard_gaits.nodes.plant_sim import PlantSim
+from snakeboard_gaits.nodes.recorder import Recorder
+from snakeboard_gaits.recording import experiment_metadata, load_robot_config
+from snakeboard_gaits.tools.analyze_experiment import analyze_bag
+from snakeboard_gaits.tools.motor_sim import default_config
+
+# Phases in which the gait generator is still entering or running the gait.
+MOVING_PHASES = ('ramp_in', 'gait', 'switch')
+# Longest stall [s] of the shared interpreter the simulated chain rides out (feedback, setpoints and
+# joint-state gaps alike).
+SIM_STALL = 1.0
+_ASSIGNMENT = re.compile(r'^([A-Za-z_][\w.]*)=(.+)$')
+
+
+def parse_assignment(text):
+    """``NAME=NUMBER`` -> (name, float); argparse type for --twin."""
+    match = _ASSIGNMENT.match(text)
+    try:
+        return match[1], float(match[2])
+    except (TypeError, ValueError):
+        raise argparse.ArgumentTypeError(f'expected NAME=NUMBER, got {text!r}') from None
+
+
+def build_parser():
+    """Return the argument parser of ``run_experiment``."""
+    parser = argparse.ArgumentParser(prog='run_experiment', description=__doc__.split('\n')[0],
+                                     epilog=__doc__.split('\n', 2)[2],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    gait = parser.add_argument_group('gait')
+    gait.add_argument('--gait', default='KD_VS_1', help='gait of the library (list_gaits); default KD_VS_1')
+    gait.add_argument('--phi1', default='', help='user gait: phi1 as an expression in t (with --phi2)')
+    gait.add_argument('--phi2', default='', help='user gait: phi2 as an expression in t')
+    gait.add_argument('--expression-period', type=float, default=2 * np.pi,
+                      help='period of the --phi1/--phi2 expressions in t [s] (default 2 pi)')
+    gait.add_argument('--cycles', type=int, default=2, help='cycles to run (default 2)')
+    gait.add_argument('--period', type=float, default=0.0, help='seconds per cycle (0: the gait\'s own)')
+    gait.add_argument('--amplitude-scale', type=float, default=1.0, help='scale of the gait loop')
+    gait.add_argument('--ramp-time', type=float, help='blend into and out of the gait [s] '
+                      '(default: the gait generator\'s, 2 s)')
+    setup = parser.add_argument_group('robot and simulation')
+    setup.add_argument('--robot', default=default_config(), help='robot.yaml (default: %(default)s)')
+    setup.add_argument('--twin', type=parse_assignment, action='append', default=[], metavar='NAME=VALUE',
+                       help='digital-twin parameter, e.g. m0=1.0 or mocap.position_noise=0 (repeatable)')
+    setup.add_argument('--twin-like-model', action='store_true',
+                       help='give the twin the estimator\'s physical parameters (m, j, R, H, m0, j0)')
+    setup.add_argument('--feedback-rate', type=float,
+                       help='joint_states rate [Hz] (default: can.feedback_rate of robot.yaml); the twin '
+                            'integrates every sample, so a lower rate relieves a busy machine')
+    setup.add_argument('--real-robot', action='store_true',
+                       help='drive the real robot: no simulated controllers, no twin')
+    setup.add_argument('--can-interface', help='python-can interface for --real-robot (e.g. socketcan)')
+    setup.add_argument('--can-channel', help='python-can channel for --real-robot (e.g. can0)')
+    setup.add_argument('--can-bitrate', type=int, help='CAN bit rate [bit/s]')
+    setup.add_argument('--use-sim-time', action='store_true',
+                       help='nodes take time from /clock, published here from the wall clock')
+    out = parser.add_argument_group('output')
+    out.add_argument('-o', '--output', help='bag directory (default experiments/<gait>_<UTC time>)')
+    out.add_argument('--no-analysis', action='store_true', help='record only; no report or plots')
+    out.add_argument('--timeout', type=float, default=600.0,
+                     help='stop the gait after this many seconds whatever happens (default 600)')
+    return parser
+
+
+class GaitMonitor:
+    """Follows the gait generator's diagnostics: current phase and the stamp of the gait's phase 0."""
+
+    def __init__(self, node):
+        self.phase = 'idle'
+        self.gait_start_ns = None
+        self.seen_moving = threading.Event()
+        self.finished = threading.Event()
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if not status.name.endswith(': motion'):
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            self.phase = values.get('phase', self.phase)
+            if values.get('gait_start_ns', '').isdigit():
+                self.gait_start_ns = int(values['gait_start_ns'])
+            if self.phase in MOVING_PHASES:
+                self.seen_moving.set()
+            elif self.seen_moving.is_set():
+                self.finished.set()
+
+
+class Progress:
+    """Newest stamps [ns] of the estimator's and the twin's outputs, to wait until both caught up."""
+
+    def __init__(self, node):
+        self.latest = {'predicted_pose': 0, 'measured_pose': 0}
+        for topic in self.latest:
+            node.create_subscription(PoseStamped, topic, self._callback(topic), 50)
+
+    def _callback(self, topic):
+        def store(msg):
+            self.latest[topic] = max(self.latest[topic], stamp_ns(msg.header.stamp))
+        return store
+
+    def reached(self, stamp, topics):
+        """True once every one of ``topics`` has an output stamped at or after ``stamp``."""
+        return all(self.latest[topic] >= stamp for topic in topics)
+
+
+class ClockPublisher:
+    """Publishes /clock from the wall clock (for --use-sim-time) at 1 kHz."""
+
+    def __init__(self, node):
+        from rosgraph_msgs.msg import Clock
+        self._msg = Clock()
+        self._publisher = node.create_publisher(Clock, '/clock', 10)
+        node.create_timer(0.001, self._tick)
+        self._tick()
+
+    def _tick(self):
+        self._msg.clock.sec, self._msg.clock.nanosec = divmod(time.time_ns(), 1_000_000_000)
+        self._publisher.publish(self._msg)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
+def _wait(predicate, timeout, what):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
+        time.sleep(0.02)
+
+
+class ExperimentRun:
+    """The nodes of one experiment in one process; :meth:`run` executes it, :meth:`close` tears down.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed ``run_experiment`` options.
+    """
+
+    def __init__(self, args):
+        self.args = args
+        self.robot = load_robot_config(args.robot)
+        self.bag = Path(args.output or 'experiments/' + datetime.now(timezone.utc).strftime(
+            f'{args.gait if not args.phi1 else "user"}_%Y%m%d_%H%M%S'))
+        self.nodes, self.sim_runner, self.executor, self.spinner = [], None, None, None
+        self._done = Future()
+        self.bus_params = self._bus_parameters()
+        common = [Parameter('use_sim_time', value=True)] if args.use_sim_time else []
+        self.control = rclpy.create_node('run_experiment', parameter_overrides=common)
+        self.monitor = GaitMonitor(self.control)
+        self.progress = Progress(self.control)
+        self.clock = ClockPublisher(self.control) if args.use_sim_time else None
+        generator_params = [Parameter('gait', value=args.gait), Parameter('cycles', value=args.cycles),
+                            Parameter('period', value=args.period),
+                            Parameter('amplitude_scale', value=args.amplitude_scale),
+                            Parameter('autostart', value=False)]
+        if args.ramp_time is not None:
+            generator_params.append(Parameter('ramp_time', value=args.ramp_time))
+        if args.phi1 or args.phi2:
+            generator_params += [Parameter('phi1', value=args.phi1), Parameter('phi2', value=args.phi2),
+                                 Parameter('expression_period', value=args.expression_period)]
+        self.generator = GaitGenerator(parameter_overrides=common + generator_params)
+        self.gait = load_gait(self.generator.params.values)
+        self.bridge = CanBridgeNode(parameter_overrides=common + [
+            Parameter(name, value=value) for name, value in self.bus_params.items()])
+        stall = [] if args.real_robot else [Parameter('max_gap', value=SIM_STALL)]
+        self.estimator = Estimator(parameter_overrides=common + stall)
+        self.twin = None if args.real_robot else PlantSim(parameter_overrides=common + self._twin_overrides())
+        self.recorder = Recorder(metadata=self._metadata(), parameter_overrides=common + [
+            Parameter('output', value=str(self.bag))])
+        self.nodes = [n for n in (self.control, self.recorder, self.generator, self.bridge, self.estimator,
+                                  self.twin) if n is not None]
+
+    def _bus_parameters(self):
+        args = self.args
+        if args.real_robot:
+            chosen = {'can.interface': args.can_interface, 'can.channel': args.can_channel,
+                      'can.bitrate': args.can_bitrate, 'can.feedback_rate': args.feedback_rate}
+            return {name: value for name, value in chosen.items() if value is not None}
+        # A channel of this run's own: python-can's virtual bus connects only this process's threads.
+        # The simulated controllers share this interpreter with every node, so a busy moment delays
+        # their feedback by tens of milliseconds: the simulation allows SIM_STALL before it holds or
+        # faults (the robot keeps robot.yaml's tighter values).
+        periods = int(round(SIM_STALL * float(self.robot.get('can', {}).get('control_rate', 200.0))))
+        sim = {'can.interface': 'virtual', 'can.channel': f'run_experiment_{id(self)}',
+               'can.feedback_timeout_periods': periods, 'can.command_hold_periods': periods,
+               'can.command_disable_periods': 5 * periods, 'can.drive_heartbeat_timeout': SIM_STALL}
+        return sim if args.feedback_rate is None else {**sim, 'can.feedback_rate': args.feedback_rate}
+
+    def _twin_overrides(self):
+        values = {f'twin.{name}': float(self.robot[name]) for name in PARAMETERS['vis']
+                  if self.args.twin_like_model and name in self.robot}
+        values['twin.max_gap'] = SIM_STALL
+        values.update({f'twin.{name}': value for name, value in self.args.twin})
+        return [Parameter(name, value=int(value) if name == 'twin.mocap.seed' else value)
+                for name, value in values.items()]
+
+    def _metadata(self):
+        twin = None if self.twin is None else {p.name: self.twin.params[p.name] for p in self.twin.PARAMETERS
+                                               if p.name.startswith('twin.')}
+        gait = {'name': self.gait.name, 'period': self.gait.period, 'cycles': self.args.cycles,
+                'amplitude_scale': self.args.amplitude_scale, 'phi1': self.args.phi1,
+                'phi2': self.args.phi2}
+        return experiment_metadata(gait=gait, robot=self.robot, twin=twin,
+                                   estimator={'max_gap': self.estimator.params['max_gap']},
+                                   bus={**self.bus_params, 'simulated': not self.args.real_robot},
+                                   use_sim_time=self.args.use_sim_time)
+
+    def _start_simulated_controllers(self):
+        params = {**load_parameters(self.args.robot), **self.bus_params}
+        config = BridgeConfig.from_parameters(params)
+        self.sim_bus = can.Bus(interface='virtual', channel=params['can.channel'])
+        self.sim_runner = SimRunner(SimControllers(config, self.sim_bus))
+        self.sim_runner.start()
+
+    def _warm_up(self):
+        """Compile the estimator's numba kernels now: compiling holds the interpreter for a second
+        or more, which would starve the bridge's control thread once it runs."""
+        estimator = ReducedEstimator(model_from_config(self.robot))
+        for k in range(4):
+            estimator.push(0.01 * k, [0.1 * k, 0.0], [1.0, 0.0])
+        estimator.flush()
+
+    def _wait_for_active_bridge(self):
+        """Wait until the drives hold position; one recovery if a start-up stall faulted them."""
+        for attempt in range(2):
+            try:
+                _wait(lambda: self.bridge.core.snapshot().state in (State.ACTIVE, State.FAULT), 5.0,
+                      'the CAN bridge to enable the drives')
+            except TimeoutError:
+                break
+            if self.bridge.core.snapshot().state == State.ACTIVE:
+                return
+            if attempt == 0:
+                ok, message = self.bridge.core.recover()
+                print(f'run_experiment: bridge faulted at start-up, recover: {message}', flush=True)
+        raise RuntimeError(f'the CAN bridge is not active: {self.bridge.core.snapshot().reason}')
+
+    def run(self):
+        """Bring the chain up, run the gait to its end, close the bag; returns the bag path."""
+        self._warm_up()
+        if not self.args.real_robot:
+            self._start_simulated_controllers()
+        self.executor = MultiThreadedExecutor(num_threads=2)
+        for node in self.nodes:
+            self.executor.add_node(node)
+        # Spinning until a future completes lets close() end the spin before the executor shuts down.
+        self.spinner = threading.Thread(target=self.executor.spin_until_future_complete,
+                                        args=(self._done,), daemon=True)
+        self.spinner.start()
+        self.bridge.trigger_configure()
+        if self.bridge.core is None:
+            raise RuntimeError('the CAN bridge did not configure (see its log): no motion')
+        self.bridge.trigger_activate()
+        self._wait_for_active_bridge()
+        expected = {'/joint_states', '/joint_setpoints', '/predicted_pose'} | (
+            set() if self.twin is None else {'/measured_pose'})
+        _wait(lambda: not expected.intersection(self.recorder.pending_topics), 10.0,
+              'the recorder to subscribe to ' + ', '.join(sorted(expected)))
+        _wait(lambda: self.recorder.message_counts.get('/joint_states', 0) > 0, 10.0,
+              'joint states from the bridge')
+        self._wait_for_active_bridge()          # again: the recorder's start-up may have stalled it
+        ok, message = self.generator.start()
+        print(f'run_experiment: {message}', flush=True)
+        if not ok:
+            raise RuntimeError(f'the gait did not start: {message}')
+        duration = self.args.cycles * self.gait.period + 4.0 * self.generator.params['ramp_time'] + 5.0
+        if not self.monitor.finished.wait(min(duration, self.args.timeout)):
+            self.generator.stop()
+            raise TimeoutError('the gait did not finish in time; stopped it (ramping home)')
+        # The ramp home; then the estimator and the twin, which may lag on a busy machine, catch up.
+        time.sleep(self.generator.params['ramp_time'])
+        end = self.generator.get_clock().now().nanoseconds
+        topics = ['predicted_pose'] + ([] if self.twin is None else ['measured_pose'])
+        _wait(lambda: self.progress.reached(end, topics), 60.0,
+              'the estimator and the twin to catch up with the joint states')
+        return self.bag
+
+    def close(self):
+        """Stop spinning, disable the drives, close the bag, stop the simulation (always safe).
+
+        The spin ends first (milliseconds; the bridge's own thread holds the drives meanwhile) so that
+        no callback runs on a publisher or timer being destroyed."""
+        if self.executor is not None:
+            self._done.set_result(True)
+            self.spinner.join(timeout=10.0)
+        self.bridge.close()
+        if self.executor is not None:
+            self.executor.shutdown()
+        self.recorder.close()
+        if self.sim_runner is not None:
+            self.sim_runner.stop()
+            self.sim_bus.shutdown()
+        for node in self.nodes:
+            node.destroy_node()
+
+
+def summary(run, experiment, analysis, report):
+    """The table printed at the end: commanded gait, displacements, difference, tracking, files."""
+    def fmt(pose):
+        return 'n/a' if pose is None else f'x {pose[0]:+.4f} m  y {pose[1]:+.4f} m  theta {pose[2]:+.4f} rad'
+
+    ends = analysis.boundaries[[0, -1]]
+    cycles = len(analysis.boundaries) - 1
+    predicted = relative_displacements(analysis.predicted, ends)[0] if cycles else None
+    measured = (relative_displacements(experiment.measured, ends)[0]
+                if cycles and experiment.measured is not None else None)
+    online = (relative_displacements(experiment.predicted_online, ends)[0]
+              if cycles and analysis.online_cycles is not None else None)
+    rows = [('commanded gait', f'{run.gait.name}, {cycles} cycles of {run.gait.period:.3f} s'),
+            ('predicted displacement', fmt(predicted)),
+            ('  by the online estimator', fmt(online)),
+            ('measured displacement', fmt(measured)),
+            ('difference (pred - meas)', fmt(None if measured is None else predicted - measured))]
+    if analysis.errors is not None:
+        rows.append(('pose error final / RMS', f'{analysis.errors["final_position"]:.2e} m / '
+                                                f'{analysis.errors["rms_position"]:.2e} m'))
+    if analysis.tracking is not None:
+        rms, worst = analysis.tracking['rms'], analysis.tracking['max']
+        rows.append(('joint tracking RMS (max)', f'front {rms[0]:.4f} ({worst[0]:.4f}) rad, '
+                                                  f'rear {rms[1]:.4f} ({worst[1]:.4f}) rad'))
+    rows += [('bag', str(run.bag)), ('report and plots', str(report.parent))]
+    width = max(len(name) for name, _ in rows)
+    return '\n'.join(f'{name:<{width}}  {value}' for name, value in rows)
+
+
+def main(argv=None):
+    """Entry point; returns the process exit code."""
+    args = build_parser().parse_args(argv)
+    if args.real_robot and not (args.can_interface and args.can_channel):
+        print('run_experiment: --real-robot needs --can-interface and --can-channel', file=sys.stderr)
+        return 2
+    if not Path(args.robot).is_file():
+        print(f'run_experiment: no robot file {args.robot}', file=sys.stderr)
+        return 2
+    node_files = [str(f) for f in (Path(args.robot).with_name('gait_generator.yaml'),
+                                   Path(args.robot).with_name('estimator.yaml')) if f.is_file()]
+    ros_args = ['--ros-args', '--params-file', args.robot]
+    for node_file in node_files:
+        ros_args += ['--params-file', node_file]
+    # The bridge's control thread must get the interpreter every few milliseconds, not every 5 ms
+    # per busy thread (the default switch interval).
+    sys.setswitchinterval(0.0005)
+    # Signals are ours: SIGINT and SIGTERM end the run through the same clean-up (drives disabled).
+    rclpy.init(args=['run_experiment', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _interrupt)
+    run = None
+    status = 0
+    try:
+        run = ExperimentRun(args)
+        run.run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        print('run_experiment: interrupted, drives disabled, bag closed', file=sys.stderr)
+        status = 130
+    except (ValueError, RuntimeError, TimeoutError, OSError, can.CanError) as error:
+        print(f'run_experiment: {error}', file=sys.stderr)
+        status = 1
+    finally:
+        if run is not None:
+            run.close()
+        rclpy.try_shutdown()
+    if run is None or args.no_analysis or not run.bag.exists():
+        return status
+    try:
+        experiment, analysis, report = analyze_bag(run.bag)
+    except (ValueError, KeyError) as error:
+        print(f'run_experiment: analysis failed: {error}', file=sys.stderr)
+        return status or 1
+    print(summary(run, experiment, analysis, report))
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
