@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 
 from ros_helpers import ROBOT_YAML, NodeProcess, harness, wait_until  # noqa: F401 - the fixture
 from snakeboard_gaits.drives import cia402, odrive
+from snakeboard_gaits.drives.config import BridgeConfig, load_parameters
 from snakeboard_gaits.nodes.common import SETPOINT_QOS
 
 DRIVE_TIMEOUT = 0.2
@@ -127,6 +128,13 @@ def run_end_to_end(protocol, interface, channel, tmp_path, harness):  # noqa: F8
             publisher.publish(JointState(name=['front_joint', 'rear_joint'], position=target))
             return states and all(abs(p - t) < 0.01 for p, t in zip(states[-1].position, target))
         wait_until(reached, 20.0, interval=0.01, what='joint_states at the setpoint')
+        # joint_states reflect the simulated motors (motor_sim prints motor revolutions).
+        time.sleep(0.3)
+        sim_log.seek(0)
+        revs = [float(v) for v in re.findall(r'pos=(-?[0-9.]+) rev', sim_log.read().splitlines()[-1])]
+        transmissions = BridgeConfig.from_parameters(load_parameters(path)).transmissions
+        assert [t.to_joint(r * t.units_per_rev) for t, r in zip(transmissions, revs)] == \
+            pytest.approx(list(states[-1].position), abs=0.01)
 
         bridge.process.kill()                      # SIGKILL: no chance to disable anything
         bridge.process.wait(10)

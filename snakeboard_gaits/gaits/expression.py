@@ -194,13 +194,10 @@ class ExpressionGait(Gait):
             raise ExpressionError(str(err)) from None
         self.name = name
         self.expressions = (phi1, phi2)
-        self.symbolic = []
         self._functions = []
-        for joint, text in zip(('phi1', 'phi2'), self.expressions):
+        for text in self.expressions:
             expr = parse_expression(text)
-            derivatives = [expr, sympy.diff(expr, T), sympy.diff(expr, T, 2)]
-            self.symbolic.append(derivatives)
-            self._functions.append([_compile(d) for d in derivatives])
+            self._functions.append([_compile(d) for d in (expr, sympy.diff(expr, T), sympy.diff(expr, T, 2))])
         self._check(np.linspace(0.0, self.period, CHECK_SAMPLES + 1))
 
     def _check(self, t):

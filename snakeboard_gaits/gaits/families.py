@@ -183,6 +183,9 @@ class PathGait(Gait):
         nominal = weights / weights.sum() * self.period
         begins = np.concatenate([[0.0], np.cumsum(nominal)[:-1]])
         self._width = nominal * (1.0 + self.blend)
+        if np.any(self._width > self.period):
+            raise ValueError(f'blend {blend} makes a segment\'s ramp longer than the period: '
+                             'use more segments or a smaller blend')
         self._begin = np.mod(begins - 0.5 * self.blend * nominal, self.period)
         # C puts the middle of segment 0 at its nominal mid time: the blended path then coincides with
         # the unblended one wherever no two ramps overlap.
@@ -205,10 +208,15 @@ class PathGait(Gait):
         shape = np.shape(t) + (2,)
         r, rdot, rddot = np.zeros(shape) + self._constant, np.zeros(shape), np.zeros(shape)
         for k, seg in enumerate(self.segments):
-            c, dc, ddc = seg.at(progress[..., k])
-            r += c - seg.start
-            rdot += dc * rate[..., k, None]
-            rddot += ddc * rate[..., k, None]**2 + dc * accel[..., k, None]
+            s = progress[..., k]
+            # only a moving segment needs evaluating (a wrapped ramp moves at s = 0 too)
+            moving = ((s > 0.0) & (s < 1.0)) | (rate[..., k] != 0.0) | (accel[..., k] != 0.0)
+            r += np.where(((s >= 1.0) & ~moving)[..., None], seg.end - seg.start, 0.0)
+            if np.any(moving):
+                c, dc, ddc = seg.at(s[moving])
+                r[moving] += c - seg.start
+                rdot[moving] += dc * rate[moving, k, None]
+                rddot[moving] += ddc * rate[moving, k, None]**2 + dc * accel[moving, k, None]
         return r, rdot, rddot
 
 

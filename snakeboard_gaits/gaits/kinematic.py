@@ -22,6 +22,7 @@ class NoNullDirectionError(ValueError):
 MAX_TURN_COS = 0.5          # a segment may turn at most 60 degrees from its starting direction
 ODE_TOL = 1e-12
 CHEBYSHEV_DEGREE = 48
+CHEBYSHEV_TRIM = 1e-12        # the integration's own tolerance
 CLOSURE_TOL = 1e-10
 CLOSING_REACH = 2.0         # the closing sides are searched up to twice the given side lengths
 REGION_EDGE = 1e-6          # relative discriminant where a traced curve counts as leaving the region
@@ -173,7 +174,8 @@ def curve_segment(curve, begin, end):
     """
     series = [Chebyshev.interpolate(lambda s, j=j: curve(begin + s * (end - begin))[j],
                                     CHEBYSHEV_DEGREE, domain=[0.0, 1.0]) for j in range(2)]
-    return PolynomialSegment(series)
+    # drop the coefficients below rounding (a straight side keeps degree 1): faster to evaluate
+    return PolynomialSegment([c.trim(CHEBYSHEV_TRIM * max(1.0, np.abs(c.coef).max())) for c in series])
 
 
 def rectangle_loop(model, start, first_direction, lengths, turn=1):

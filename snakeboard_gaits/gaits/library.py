@@ -142,7 +142,7 @@ def library_path():
     """config/gaits.yaml: installed with the package, else the source tree's."""
     try:
         path = config_path('gaits.yaml')
-    except OSError:          # ament_index present but AMENT_PREFIX_PATH unset (a plain shell)
+    except FileNotFoundError:
         path = None
     if path is None or not path.is_file():
         path = Path(__file__).resolve().parents[2] / 'config' / 'gaits.yaml'
