@@ -1,11 +1,13 @@
 """Separate processes on one bus through python-can-remote (bound to 127.0.0.1), and on socketcan
 vcan0 where the kernel has it: the bridge node, motor_sim and an observer. The bridge killed with
-SIGKILL -> the drives stop by themselves; SIGTERM -> the bridge disables them before it exits.
+SIGKILL -> the drives stop by themselves; SIGTERM / SIGINT -> the bridge disables them before it
+exits.
 
 Margins for the relay (frames occasionally ~80 ms late on this machine): drive heartbeat consumer /
 ODrive watchdog 0.2 s, feedback staleness 40 periods (0.2 s).
 """
 import re
+import signal
 import socket
 from pathlib import Path
 import subprocess
@@ -165,7 +167,8 @@ def run_end_to_end(protocol, interface, channel, tmp_path, harness):  # noqa: F8
         except AssertionError as error:
             raise AssertionError(f'{error}: {bridge.output()}') from None
         stop_sent = time.monotonic()
-        code, output = bridge.stop(sig=15)
+        # Either signal disables the drives: SIGTERM (a service manager) and SIGINT (Ctrl-C).
+        code, output = bridge.stop(sig=signal.SIGTERM if protocol == 'cia402' else signal.SIGINT)
         time.sleep(0.3)   # frames still in the relay
         assert code == 0, output
         after = observer.since(stop_sent)
