@@ -1,6 +1,7 @@
 """The bus underneath the bridge: a reopenable port, frame bit lengths, bus load, error frames."""
 import collections
 import math
+import threading
 
 import can
 
@@ -86,6 +87,9 @@ class BusPort:
         self.options = dict(bus_options)
         self.factory = bus_factory
         self.bus = None
+        # The loop thread and a configuring thread both send (and the loop may reopen meanwhile); not
+        # every backend (python-can-remote's websocket) tolerates interleaved writes.
+        self._lock = threading.RLock()
 
     @property
     def is_open(self):
@@ -93,12 +97,14 @@ class BusPort:
 
     def open(self):
         """Open the bus (closing a previous one first)."""
-        self.close()
-        self.bus = self.factory(**self.options)
+        with self._lock:
+            self.close()
+            self.bus = self.factory(**self.options)
 
     def close(self):
         """Close the bus if open; errors on close are ignored (it is going away)."""
-        bus, self.bus = self.bus, None
+        with self._lock:
+            bus, self.bus = self.bus, None
         if bus is not None:
             try:
                 bus.shutdown()
@@ -107,12 +113,14 @@ class BusPort:
 
     def send(self, msg, timeout=None):
         """Send ``msg``; raises can.CanOperationError when the bus is closed."""
-        if self.bus is None:
-            raise can.CanOperationError('bus is closed')
-        self.bus.send(msg, timeout=timeout)
+        with self._lock:
+            if self.bus is None:
+                raise can.CanOperationError('bus is closed')
+            self.bus.send(msg, timeout=timeout)
 
     def recv(self, timeout):
         """Receive one frame or None within ``timeout``; raises can.CanOperationError when closed."""
-        if self.bus is None:
+        bus = self.bus   # not under the lock: a receive waits, and a reopen must not wait for it
+        if bus is None:
             raise can.CanOperationError('bus is closed')
-        return self.bus.recv(timeout)
+        return bus.recv(timeout)
