@@ -68,6 +68,7 @@ MALICIOUS = [
     ('sin(t' + ')' * 0, 'syntax error'),
     ('', 'empty'),
     ('sin(t) + ' * 60 + '1', 'characters long'),
+    ('sin(' * 7 + 't' + ')' * 7, 'nested more than 6'),
     ('t % 2', 'operator Mod'),
     ('t // 2', 'operator FloorDiv'),
     ('t @ t', 'operator MatMult'),

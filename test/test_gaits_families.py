@@ -137,3 +137,17 @@ def test_retime_and_scale_helpers():
         base.with_amplitude(-1.0)
     with pytest.raises(ValueError, match='period'):
         base.with_period(0.0)
+
+
+def test_every_family_keeps_the_shape_contract():
+    from snakeboard_gaits.gaits.expression import ExpressionGait
+    from snakeboard_gaits.gaits.library import get_gait
+    gaits = [ZeroAreaGait([0.5, 0.1], [0.1, 1.0, 0.2]), rectangle((0, 0), (0.3, 0.2)),
+             rectangle((0, 0), (0.3, 0.2), blend=0.6), ExpressionGait('sin(t)', '0.2'),
+             get_gait('PK_OS_1'), SinusoidGait([[0.1], [0.2]]).with_period(1.0).with_amplitude(2.0)]
+    for gait in gaits:
+        for t in (0.7, np.float64(2.0), np.linspace(0, 3, 7), np.full((2, 3), 0.4)):
+            values = gait.evaluate(t)
+            assert len(values) == 3 and all(v.shape == np.shape(t) + (2,) for v in values), gait
+        grid = np.full((2, 3), 0.4)
+        np.testing.assert_allclose(gait.evaluate(grid)[1][1, 2], gait.evaluate(0.4)[1], atol=1e-15)

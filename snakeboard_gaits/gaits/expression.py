@@ -31,7 +31,8 @@ BINARY_OPERATORS = {
 UNARY_OPERATORS = {ast.UAdd: lambda a: a, ast.USub: lambda a: -a}
 
 MAX_LENGTH = 400          # characters of one expression
-MAX_NODES = 200           # syntax-tree nodes
+MAX_NODES = 150           # syntax-tree nodes (a gait needs far fewer; derivatives grow fast)
+MAX_CALL_DEPTH = 6        # nested function calls: deeper ones make sympy's derivatives explode
 MAX_EXPONENT = 16         # |p| of a constant exponent: a gait needs no more, sympy could hang on more
 MAX_LITERAL = 1e6         # |value| of a numeric literal
 MAX_POWER_DIGITS = 300    # decimal exponent of a constant power (floats end near 1e308)
@@ -91,8 +92,8 @@ def parse_expression(text):
     return expr
 
 
-def _to_sympy(node, text):
-    """Translate one whitelisted AST node (recursively) into sympy."""
+def _to_sympy(node, text, calls=0):
+    """Translate one whitelisted AST node (recursively) into sympy; ``calls`` = enclosing calls."""
     if isinstance(node, ast.Constant):
         value = node.value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -107,19 +108,19 @@ def _to_sympy(node, text):
             return CONSTANTS[node.id]
         raise ExpressionError(f'unknown name {node.id!r} in {text!r}; allowed: {", ".join(allowed_names())}')
     if isinstance(node, ast.BinOp) and type(node.op) in BINARY_OPERATORS:
-        left, right = _to_sympy(node.left, text), _to_sympy(node.right, text)
+        left, right = _to_sympy(node.left, text, calls), _to_sympy(node.right, text, calls)
         if isinstance(node.op, ast.Pow):
             _check_power(left, right, text)
         return BINARY_OPERATORS[type(node.op)](left, right)
     if isinstance(node, ast.UnaryOp) and type(node.op) in UNARY_OPERATORS:
-        return UNARY_OPERATORS[type(node.op)](_to_sympy(node.operand, text))
+        return UNARY_OPERATORS[type(node.op)](_to_sympy(node.operand, text, calls))
     if isinstance(node, ast.Call):
-        return _call_to_sympy(node, text)
+        return _call_to_sympy(node, text, calls)
     raise ExpressionError(f'{_describe(node)} is not allowed in {text!r}; use numbers, t, '
                           f'{", ".join(CONSTANTS)}, + - * / ** and the functions {", ".join(FUNCTIONS)}')
 
 
-def _call_to_sympy(node, text):
+def _call_to_sympy(node, text, calls):
     """Translate a call of a whitelisted one-argument function."""
     if not isinstance(node.func, ast.Name):
         raise ExpressionError(f'only plain function names may be called in {text!r}')
@@ -128,7 +129,9 @@ def _call_to_sympy(node, text):
         raise ExpressionError(f'unknown function {name!r} in {text!r}; allowed: {", ".join(FUNCTIONS)}')
     if node.keywords or len(node.args) != 1:
         raise ExpressionError(f'{name}() takes exactly one positional argument in {text!r}')
-    return FUNCTIONS[name](_to_sympy(node.args[0], text))
+    if calls >= MAX_CALL_DEPTH:
+        raise ExpressionError(f'functions are nested more than {MAX_CALL_DEPTH} deep in {text!r}')
+    return FUNCTIONS[name](_to_sympy(node.args[0], text, calls + 1))
 
 
 def _check_power(base, exponent, text):
