@@ -77,3 +77,13 @@ def test_no_null_direction_region_fails_clearly_with_where(vis):
         kinematic_gait(vis, [dict(start=(1.0, 0.0), first_direction=(1, 1), lengths=(0.2, 0.2), turn=1)])
     with pytest.raises(NoNullDirectionError, match='beyond'):
         kinematic_gait(vis, [dict(start=(0.5, 0.0), first_direction=(1, -1), lengths=(1.0, 0.2), turn=1)])
+
+
+@pytest.mark.parametrize('loop', [dict(start=(0, 0), first_direction=(1, 1), lengths=(0.2, 0.2), turn=0),
+                                  dict(start=(0, 0), first_direction=(0, 0), lengths=(0.2, 0.2), turn=1),
+                                  dict(start=(0, 0), first_direction=(1, 1), lengths=(-0.2, 0.2), turn=1),
+                                  dict(start=(0, float('nan')), first_direction=(1, 1), lengths=(0.2, 0.2),
+                                       turn=1)])
+def test_malformed_loops_are_refused(vis, loop):
+    with pytest.raises(ValueError, match='a loop needs'):
+        kinematic_gait(vis, [loop])

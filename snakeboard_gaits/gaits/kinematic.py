@@ -208,14 +208,22 @@ def rectangle_loop(model, start, first_direction, lengths, turn=1):
     NoNullDirectionError
         If a side leaves the region where null directions exist, or the loop cannot be closed.
     """
-    start = np.asarray(start, dtype=float)
+    start, first_direction = np.asarray(start, dtype=float), np.asarray(first_direction, dtype=float)
+    lengths = np.asarray(lengths, dtype=float)
+    if turn not in (1, -1) or start.shape != (2,) or first_direction.shape != (2,) \
+            or lengths.shape != (2,) or not np.all(np.isfinite(np.r_[start, first_direction, lengths])) \
+            or not np.all(lengths > 0) or not np.any(first_direction):
+        raise ValueError(f'a loop needs a finite start (2,), a non-zero first_direction (2,), two '
+                         f'positive lengths and turn = +1 or -1; got start={start.tolist()}, '
+                         f'first_direction={first_direction.tolist()}, lengths={lengths.tolist()}, '
+                         f'turn={turn!r}')
     h1 = null_direction_near(model, start, first_direction)
     h2 = turn * np.array([-h1[1], h1[0]])
     side1, _ = trace_null_curve(model, start, h1, lengths[0])
     corner1 = side1(lengths[0])
     side2, _ = trace_null_curve(model, corner1, h2, lengths[1])
     corner2 = side2(lengths[1])
-    reach = CLOSING_REACH * np.array(lengths, dtype=float)
+    reach = CLOSING_REACH * lengths
     back, reach[0] = trace_null_curve(model, corner2, -h1, reach[0], strict=False)
     # side 4 backwards: from start along the second family, the way side 2 went
     home, reach[1] = trace_null_curve(model, start, h2, reach[1], strict=False)
@@ -224,7 +232,7 @@ def rectangle_loop(model, start, first_direction, lengths, turn=1):
     if np.linalg.norm(fit.fun) > CLOSURE_TOL:
         raise NoNullDirectionError(
             f'cannot close a loop of null-direction curves from ({start[0]:.6g}, {start[1]:.6g}) '
-            f'with sides {tuple(lengths)}: the closing sides miss each other by '
+            f'with sides {lengths.tolist()}: the closing sides miss each other by '
             f'{np.linalg.norm(fit.fun):.3g} rad (they leave the region with null directions first)')
     s3, s4 = fit.x
     return [curve_segment(side1, 0.0, lengths[0]), curve_segment(side2, 0.0, lengths[1]),
