@@ -140,13 +140,14 @@ class RosHarness:
         return results
 
     def close(self):
+        """Stop spinning first (nothing may use an entity while it is destroyed), then clean up."""
         self.executor.shutdown()
+        self._thread.join(timeout=5.0)
         for node in self._nodes:
             if hasattr(node, 'close'):
                 node.close()
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)
 
 
 @pytest.fixture
