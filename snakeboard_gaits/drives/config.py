@@ -54,7 +54,7 @@ DEFAULTS = {
 
 # A drive whose heartbeat is missing for this many of its periods is lost (CiA 301 heartbeat consumer).
 HEARTBEATS_LOST = 3
-DRIVE_HEARTBEAT = {'cia402': 'drive_heartbeat_period', 'odrive': 'heartbeat_period'}
+DRIVE_HEARTBEAT = {'cia402': 'can.cia402.drive_heartbeat_period', 'odrive': 'can.odrive.heartbeat_period'}
 
 # Order of can.odrive.endpoint_ids (an id of 0 means: not written over CAN, set with odrivetool).
 ODRIVE_ENDPOINT_NAMES = ('watchdog_timeout', 'enable_watchdog', 'heartbeat_msg_rate_ms',
@@ -162,7 +162,7 @@ class BridgeConfig:
                    hold_after=p['can.command_hold_periods'] * period,
                    disable_after=p['can.command_disable_periods'] * period,
                    feedback_timeout=p['can.feedback_timeout_periods'] * period,
-                   heartbeat_loss=HEARTBEATS_LOST * p[f'can.{p["can.protocol"]}.{DRIVE_HEARTBEAT[p["can.protocol"]]}'],
+                   heartbeat_loss=HEARTBEATS_LOST * p[DRIVE_HEARTBEAT[p['can.protocol']]],
                    answer_timeout=float(p['can.answer_timeout']),
                    enable_timeout=float(p['can.enable_timeout']),
                    reopen_interval=float(p['can.reopen_interval']),
