@@ -149,6 +149,22 @@ def test_one_executor_50_hz_matches_within_the_stated_bound(harness, offline):
     assert_final_pose(feeder.finish(), offline, TOLERANCE_50HZ)
 
 
+def test_irregular_sample_times_match_the_simulation_at_the_last_stamp(harness, offline):
+    harness.add(Estimator(context=harness.context, parameter_overrides=OVERRIDES))
+    feeder = Feeder(harness)
+    rng = np.random.default_rng(7)
+    steps = rng.uniform(1e6, 20e6, size=600).astype(np.int64)          # 1 to 20 ms apart
+    stamps = T0_NS + np.concatenate([[0], np.cumsum(steps)])
+    stamps = stamps[stamps <= T0_NS + int(PERIOD * 1e9)]
+    r, rdot, _ = GAIT.evaluate((stamps - T0_NS) * 1e-9)
+    for k, stamp in enumerate(stamps):
+        feeder.send(joint_state(int(stamp), r[k], rdot[k]))
+    last = feeder.finish()
+    assert stamp_of(last) == stamps[-1]
+    np.testing.assert_allclose(pose_of(last), offline.at((stamps[-1] - T0_NS) * 1e-9)['pose'][0],
+                               atol=TOLERANCE_200HZ)
+
+
 def test_decimated_output_integrates_every_sample_in_batches(harness, offline):
     period = 0.025                                   # every 5th sample at 200 Hz
     harness.add(Estimator(context=harness.context, parameter_overrides=[Parameter('publish_period', value=period)]))
