@@ -43,6 +43,12 @@ def cycle_boundaries(start, period, t_end):
     return start + period * np.arange(max(cycles, 0) + 1)
 
 
+def nearest_samples(t, times):
+    """The elements of the sorted array ``t`` nearest to each of ``times``."""
+    index = np.clip(np.searchsorted(t, times), 1, len(t) - 1)
+    return np.where(times - t[index - 1] <= t[index] - times, t[index - 1], t[index])
+
+
 def analyze(experiment, model, period=None, start=None, joint_offsets=(0.0, 0.0)):
     """Compare the reduced model's prediction with the measurement of one experiment.
 
@@ -87,6 +93,9 @@ def analyze(experiment, model, period=None, start=None, joint_offsets=(0.0, 0.0)
     boundaries = cycle_boundaries(start, float(period), t_end)
     if gait.get('cycles'):                     # after its cycles the gait ramps home: not a cycle
         boundaries = boundaries[:int(gait['cycles']) + 1]
+    # Compared at joint-sample times, where the prediction is computed; the much denser motion
+    # capture is interpolated there (between joint samples the prediction would be, coarsely).
+    boundaries = nearest_samples(joints.t, boundaries)
     result = Analysis(prediction=prediction, predicted=predicted, start=start, period=float(period),
                       boundaries=boundaries,
                       predicted_cycles=relative_displacements(predicted, boundaries))

@@ -103,6 +103,7 @@ class Recorder(Node):
                                            robot=robot)
         write_experiment_metadata(self.bag.path, metadata)
         self._subscriptions_by_topic = {}
+        self.last_written = {}                  # topic -> receipt time [ns] of its newest message
         # Also flush when messages stop coming, so a crash after the last message loses nothing.
         self._flusher = self.create_timer(self.bag.flush_period, self.bag.flush)
         self._discovery = self.create_timer(values['discovery_period'], self._subscribe_discovered)
@@ -152,8 +153,10 @@ class Recorder(Node):
         self.get_logger().debug(f'subscribed to {topic} ({msgtype}, reliable={reliable})')
 
     def _write(self, topic, data):
+        received = self.get_clock().now().nanoseconds
         try:
-            self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+            self.bag.write(topic, received, data)
+            self.last_written[topic] = received
         except BagClosedError:
             pass  # a message still in flight while close() ran: the recording has ended
 

@@ -314,6 +314,11 @@ class ExperimentRun:
         topics = ['predicted_pose'] + ([] if self.twin is None else ['measured_pose'])
         _wait(lambda: self.progress.reached(end, topics), 60.0,
               'the estimator and the twin to catch up with the joint states')
+        # The recorder takes its messages in order: one received after this moment means it has
+        # written everything published before.
+        now = self.recorder.get_clock().now().nanoseconds
+        _wait(lambda: all(self.recorder.last_written.get('/' + topic, 0) > now for topic in topics), 30.0,
+              'the recorder to write the last outputs')
         return self.bag
 
     def close(self):
