@@ -3,9 +3,11 @@ import numpy as np
 import pytest
 
 from snakeboard_gaits.gaits.base import SinusoidGait
-from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, JointLimits, QuinticBlend, SetpointScheduler
+from snakeboard_gaits.gaits.feasibility import Limits
+from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, QuinticBlend, SetpointScheduler
+from snakeboard_gaits.mechanics import make_model
 
-LIMITS = JointLimits(position=2.4, velocity=4.0, acceleration=40.0)
+LIMITS = Limits(position=2.4, velocity=4.0, acceleration=40.0, singular_margin=0.05)
 DT = 1.0 / 200.0
 
 
@@ -142,7 +144,7 @@ def test_infeasible_gait_is_refused_with_the_limit_and_nothing_changes():
 
 
 def test_ramp_is_stretched_when_the_limits_require_and_refused_when_impossible():
-    slow = JointLimits(position=2.4, velocity=0.5, acceleration=40.0)
+    slow = Limits(position=2.4, velocity=0.5, acceleration=40.0, singular_margin=0.05)
     scheduler = SetpointScheduler(slow, ramp_time=1.0)
     gait = circle(0.1)
     t_gait = scheduler.start(0.0, gait, measured=(1.5, -1.5))   # 1.5 rad in 1 s needs 2.8 rad/s
@@ -150,21 +152,25 @@ def test_ramp_is_stretched_when_the_limits_require_and_refused_when_impossible()
     _, r, rdot, _ = stream(scheduler, 0.0, t_gait)
     assert np.max(np.abs(rdot)) <= slow.velocity
     with pytest.raises(InfeasibleMotionError, match='ramp_in'):
-        SetpointScheduler(JointLimits(2.4, 0.05, 40.0), ramp_time=0.5).start(0.0, circle(0.01), measured=(2, -2))
+        SetpointScheduler(Limits(2.4, 0.05, 40.0, 0.05), ramp_time=0.5).start(0.0, circle(0.01), measured=(2, -2))
 
 
-def test_extra_check_refuses_with_its_reason():
-    def keep_phi1_negative(r):
-        return 'phi1 must stay negative' if np.any(r[:, 0] > 0) else None
-    scheduler = SetpointScheduler(LIMITS, home=(-1.0, 0.0), check=keep_phi1_negative)
-    with pytest.raises(InfeasibleMotionError, match='phi1 must stay negative'):
-        scheduler.start(0.0, circle())
-    assert not scheduler.active and scheduler.sample(0.0) is None
+def test_singular_set_is_kept_at_the_margin_in_gaits_and_ramps():
+    # R = 2H: the VIS is singular at (pi/2, -pi/2) only (NOTES.md)
+    model = make_model('vis', m=1.0, j=0.04, R=0.2, H=0.1, m0=0.0, j0=0.0)
+    scheduler = SetpointScheduler(LIMITS, ramp_time=1.0, model=model)
+    near = SinusoidGait([[0.3], [0.0]], [[0.0], [0.3]], offset=(1.35, -1.35), name='near')
+    with pytest.raises(InfeasibleMotionError, match='near.*singular_margin'):
+        scheduler.start(0.0, near)
+    assert not scheduler.active
+    with pytest.raises(InfeasibleMotionError, match='ramp_in.*singular_margin'):    # the ramp passes it
+        scheduler.start(0.0, circle(0.1), measured=(np.pi / 2 + 0.05, -np.pi / 2 - 0.05))
+    with pytest.raises(ValueError, match='home'):
+        SetpointScheduler(LIMITS, home=(np.pi / 2, -np.pi / 2), model=model)
+    assert np.all(np.abs(model.margin(near.evaluate(np.linspace(0, 2 * np.pi, 50))[0])) > 0)  # near, not on
 
 
 def test_bad_configuration_is_refused():
-    with pytest.raises(ValueError, match='velocity'):
-        JointLimits(1.0, -1.0, 1.0)
     with pytest.raises(ValueError, match='home'):
         SetpointScheduler(LIMITS, home=(3.0, 0.0))
     with pytest.raises(ValueError, match='ramp_time'):

@@ -6,13 +6,15 @@ position, velocity and acceleration at both ends, so the commanded joints never 
 velocity or acceleration. Every segment is checked against the joint limits before it is accepted;
 a plan that cannot be made feasible is refused and the current plan is kept. Pure: no ROS.
 """
-from dataclasses import dataclass
-from typing import Callable, NamedTuple, Optional
+from typing import NamedTuple
 
 import numpy as np
 
-# Samples per checked segment (and per gait period): dense enough that a limit violation between
-# samples is below a fraction of a percent for the smooth curves scheduled here.
+from snakeboard_gaits.gaits.base import Gait
+from snakeboard_gaits.gaits.feasibility import violations
+
+# Samples per checked blend: dense enough that a limit violation between samples is below a fraction
+# of a percent for the smooth quintics scheduled here.
 CHECK_SAMPLES = 2001
 # Ramp durations tried, as multiples of the configured ramp time, in order of preference: the
 # configured one, then slower ones (lower velocity and acceleration), then faster ones (less overshoot
@@ -21,51 +23,28 @@ RAMP_STRETCH = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 0.75, 0.5)
 
 
 class InfeasibleMotionError(ValueError):
-    """A requested motion violates the joint limits (or an extra check); nothing was changed."""
+    """A requested motion violates the limits (joints or singular margin); nothing was changed."""
 
 
-@dataclass(frozen=True)
-class JointLimits:
-    """Symmetric limits per joint: ``|phi| <= position``, ``|phi'| <= velocity``, ``|phi''| <= acceleration``."""
+def excess(found):
+    """How far beyond its limits a motion goes: the largest value/limit ratio (<= 1 when feasible)."""
+    ratios = [1.0]
+    for v in found:
+        if v.limit == 'singular_margin':
+            ratios.append(v.bound / max(v.value, 1e-12))
+        else:
+            ratios.append(abs(v.value) / v.bound if np.isfinite(v.value) else np.inf)
+    return max(ratios)
 
-    position: float
-    velocity: float
-    acceleration: float
 
-    def __post_init__(self):
-        for field in ('position', 'velocity', 'acceleration'):
-            value = getattr(self, field)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f'limit {field} must be a positive finite number, got {value!r}')
+class _SegmentGait(Gait):
+    """A schedule segment seen as a gait of one 'period' (its duration), for the feasibility check."""
 
-    def worst(self, t, r, rdot, rddot):
-        """Return the largest ratio of a sample to its limit and the text that says where it occurs.
+    def __init__(self, segment, duration):
+        self.segment, self.period, self.name = segment, duration, segment.phase
 
-        Parameters
-        ----------
-        t : ndarray, shape (N,)
-            Sample times [s].
-        r, rdot, rddot : ndarray, shape (N, 2)
-            Joint positions, velocities and accelerations.
-
-        Returns
-        -------
-        ratio : float
-            ``max |value| / limit`` over samples, joints and the three quantities (<= 1 is feasible).
-        where : str
-            Which quantity of which joint reaches ``ratio``, its value and the time.
-        """
-        best_ratio, best_where = -np.inf, ''
-        for label, values, limit, unit in (('position', r, self.position, 'rad'),
-                                           ('velocity', rdot, self.velocity, 'rad/s'),
-                                           ('acceleration', rddot, self.acceleration, 'rad/s^2')):
-            ratio = np.abs(values) / limit
-            k, joint = np.unravel_index(np.argmax(ratio), ratio.shape)
-            if ratio[k, joint] > best_ratio:
-                best_ratio = float(ratio[k, joint])
-                best_where = (f'joint {joint + 1} {label} {values[k, joint]:+.4g} {unit} at t = '
-                              f'{t[k]:.3f} s exceeds the limit {limit:g} {unit}')
-        return best_ratio, best_where
+    def evaluate(self, t):
+        return self.segment.evaluate(self.segment.t0 + np.asarray(t, dtype=float))
 
 
 class Setpoint(NamedTuple):
@@ -165,31 +144,30 @@ class SetpointScheduler:
 
     Parameters
     ----------
-    limits : JointLimits
-        Limits every scheduled sample must respect.
+    limits : snakeboard_gaits.gaits.feasibility.Limits
+        Joint position, velocity, acceleration limits and the singular margin every scheduled sample
+        must respect.
     home : array_like, shape (2,)
         Where a stop ends, and where a start begins when neither a commanded nor a measured position
         is known.
     ramp_time : float
         Preferred duration of every blend [s]; other durations from ``RAMP_STRETCH`` are tried when
         the limits require.
-    check : callable or None
-        Extra check of joint positions ``r`` (N, 2) -> None or a reason string (e.g. the distance to
-        the singular set); applied to every gait and blend like the limits.
+    model : optional
+        A mechanics model whose ``margin`` is checked against ``limits.singular_margin``.
     """
 
-    def __init__(self, limits, home=(0.0, 0.0), ramp_time=2.0,
-                 check: Optional[Callable[[np.ndarray], Optional[str]]] = None):
+    def __init__(self, limits, home=(0.0, 0.0), ramp_time=2.0, model=None):
         if not (np.isfinite(ramp_time) and ramp_time > 0):
             raise ValueError(f'ramp_time must be a positive finite number of seconds, got {ramp_time!r}')
         self.limits = limits
         self.home = np.asarray(home, dtype=float).reshape(2)
         self.ramp_time = float(ramp_time)
-        self.check = check
+        self.model = model
         self._segments = []
-        reason = self._violation(np.zeros(1), self.home[None], np.zeros((1, 2)), np.zeros((1, 2)))
-        if reason:
-            raise ValueError(f'home {self.home.tolist()} is infeasible: {reason}')
+        found = self._violations(Hold(0.0, self.home), 1.0)
+        if found:
+            raise ValueError(f'home {self.home.tolist()} is infeasible: {"; ".join(map(str, found))}')
 
     # --- queries ---------------------------------------------------------------------------------
     @property
@@ -290,17 +268,17 @@ class SetpointScheduler:
 
     def hold(self, t, r):
         """Replace the plan by rest at ``r`` from ``t`` on (to carry a hold over to new limits)."""
-        reason = self._violation(np.zeros(1), np.reshape(r, (1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
-        if reason:
-            raise InfeasibleMotionError(f'cannot hold at {np.ravel(r).tolist()}: {reason}')
-        self._segments = [Hold(t, r)]
+        hold = Hold(t, r)
+        found = self._violations(hold, 1.0)
+        if found:
+            raise InfeasibleMotionError(f'cannot hold at {np.ravel(r).tolist()}: {"; ".join(map(str, found))}')
+        self._segments = [hold]
 
     def check_gait(self, gait):
         """Raise :class:`InfeasibleMotionError` unless one period of ``gait`` respects every limit."""
-        t = np.linspace(0.0, gait.period, CHECK_SAMPLES)
-        reason = self._violation(t, *gait.evaluate(t))
-        if reason:
-            raise InfeasibleMotionError(f'gait {gait.name!r} is infeasible: {reason}')
+        found = violations(gait, self.limits, model=self.model)
+        if found:
+            raise InfeasibleMotionError(f'gait {gait.name!r} is infeasible: {"; ".join(map(str, found))}')
 
     # --- helpers ---------------------------------------------------------------------------------
     def _ramp_home(self, t, state, gait_name, must=False):
@@ -312,24 +290,17 @@ class SetpointScheduler:
         worst = None
         for stretch in RAMP_STRETCH:
             blend = QuinticBlend(t, t + stretch * self.ramp_time, start, end, phase, gait_name)
-            times = np.linspace(blend.t0, blend.t1, CHECK_SAMPLES)
-            r, rdot, rddot = blend.evaluate(times)
-            reason = self._violation(times, r, rdot, rddot)
-            if reason is None:
+            found = self._violations(blend, blend.t1 - blend.t0)
+            if not found:
                 return blend
-            ratio = self.limits.worst(times, r, rdot, rddot)[0]
-            if worst is None or ratio < worst[0]:
-                worst = (ratio, blend, reason)
+            if worst is None or excess(found) < worst[0]:
+                worst = (excess(found), blend, '; '.join(map(str, found)))
         if must:
             worst[1].compromise = worst[2]
             return worst[1]
-        raise InfeasibleMotionError(f'no {phase} blend within the limits '
-                                    f'(ramp {RAMP_STRETCH[0] * self.ramp_time:g} s .. '
-                                    f'{max(RAMP_STRETCH) * self.ramp_time:g} s): {worst[2]}')
+        raise InfeasibleMotionError(f'no {phase} blend within the limits (ramp {min(RAMP_STRETCH) * self.ramp_time:g} '
+                                    f's .. {max(RAMP_STRETCH) * self.ramp_time:g} s; times from the blend '
+                                    f'start): {worst[2]}')
 
-    def _violation(self, t, r, rdot, rddot):
-        ratio, where = self.limits.worst(t, r, rdot, rddot)
-        if ratio > 1.0:
-            return where
-        return self.check(r) if self.check is not None else None
-
+    def _violations(self, segment, duration):
+        return violations(_SegmentGait(segment, duration), self.limits, model=self.model, samples=CHECK_SAMPLES)

@@ -216,7 +216,7 @@ COMMON_PARAMETERS = [
     Param('limits.velocity', 4.0, 'Joint velocity limit [rad/s]', positive, number),
     Param('limits.acceleration', 40.0, 'Joint acceleration limit [rad/s^2]', positive, number),
     Param('limits.singular_margin', 0.05,
-          'Smallest allowed sine of the angle between the wheel constraints', non_negative, number),
+          'Smallest allowed sine of the angle between the wheel constraints', positive, number),
 ]
 
 

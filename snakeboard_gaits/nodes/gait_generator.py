@@ -11,7 +11,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, JointLimits, SetpointScheduler
+from snakeboard_gaits.gaits.feasibility import Limits
+from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, SetpointScheduler
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            SETPOINT_QOS, JointMessageError, Param, Rejections, ValidatedParameters,
                                            build_model, diagnostic_status, finite_list, integer,
@@ -61,18 +62,6 @@ def load_gait(values):
     if values['period']:
         gait = gait.with_period(values['period'])
     return gait.with_amplitude(values['amplitude_scale']) if values['amplitude_scale'] != 1.0 else gait
-
-
-def singular_margin_check(model, minimum):
-    """Return a scheduler check refusing joint positions closer to the singular set than ``minimum``."""
-    def check(r):
-        margin = np.abs(model.margin(r))
-        worst = int(np.argmin(margin))
-        if margin[worst] < minimum:
-            return (f'distance to the singular set {margin[worst]:.3g} at phi = '
-                    f'({r[worst, 0]:+.3f}, {r[worst, 1]:+.3f}) rad is below singular_margin {minimum:g}')
-        return None
-    return check
 
 
 class GaitGenerator(Node):
@@ -135,10 +124,8 @@ class GaitGenerator(Node):
 
     def _new_scheduler(self, values):
         """A scheduler for the new limits; a hold in progress is carried over so nothing jumps."""
-        limits = JointLimits(values['limits.position'], values['limits.velocity'],
-                             values['limits.acceleration'])
-        check = singular_margin_check(build_model(values), values['limits.singular_margin'])
-        scheduler = SetpointScheduler(limits, home=values['home'], ramp_time=values['ramp_time'], check=check)
+        scheduler = SetpointScheduler(Limits.from_parameters(values), home=values['home'],
+                                      ramp_time=values['ramp_time'], model=build_model(values))
         if self._scheduler is not None and self._scheduler.active:
             scheduler.hold(self._now(), self._scheduler.sample(self._now()).r)
         return scheduler
