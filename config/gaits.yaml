@@ -11,6 +11,8 @@
 #   - PK gaits: loops of integral curves of the rho_dot = 0 direction field, built at load time
 #     (snakeboard_gaits.gaits.kinematic.rectangle_loop: start corner, rough first direction, lengths
 #     of the first two sides [rad of arc], turn +1 left / -1 right); the other two sides close the loop.
+# Prop. 2 gaits may instead give zero_area: {f_sin, f_cos, f_offset, poly1, poly2} (ZeroAreaGait:
+# phi_i = P_i(f(t)), coefficients lowest degree first).
 # Optional: dominance (how many times larger |moves| is than the other two coordinates, default 1.5),
 # classified (our §8 classification where it differs from the paper's family), note.
 #
@@ -138,17 +140,35 @@ gaits:
     system: os
     family: PD
     params: {M: 1.0, H: 1.0, Jr: 0.1, Jw: 0.01}
+    zero_area:
+      f_sin: [1.0, 0.57, 0.55]
+      f_cos: [0.0, 0.05, -0.93]
+      poly1: [-0.57, -0.82, 0.21, 0.04]
+      poly2: [-0.1, -1.27, -0.28, 0.51]
+    period: 6.283185307179586
+    claimed: y
+    moves: -y
+    note: >-
+      Reconstructed, as the paper did its PK_OS_2, by a search: the printed gait (PD_OS_2_PRINTED)
+      moves in -x. Random Prop. 2 gaits phi_i = P_i(f), f with three harmonics and cubic P_i, |phi1|
+      <= 1.3, |phi2| <= 2.4, about 5000 tried at these parameters; the best, coefficients rounded to
+      two digits, moves 4.9 times more in y than in x or theta (dy = -4.8 per period). It is tuned to
+      Jr = 0.1: at Jr = 0.05 or 0.2 x dominates again.
+  PD_OS_2_PRINTED:
+    system: os
+    family: PD
+    params: {M: 1.0, H: 1.0, Jr: 0.1, Jw: 0.01}
     phi1: "5*pi/11*sin(t)"
     phi2: "5*pi/11*(1 - 2*sin(t)**2)"
     period: 6.283185307179586
     claimed: y
     moves: -x
     disagreement: >-
-      The paper's text (phi1 = 5pi/11 sin t, phi2 = 5pi/11 (1 - 2 sin^2 t)) moves the
-      model mostly in -x (dx = -0.56, dy = +0.19). No sign or role swap of it, nor any of about 3000 random
-      Prop. 2 gaits we tried, makes y dominate by more than 1.2, because the OS cannot move along the
-      body y axis (F2 = G2 = 0): y comes only from rotating while moving, which the paper found
-      hard too (its KD y gait is Ostrowski's). Kept as printed, documented.
+      The paper's text (phi1 = 5pi/11 sin t, phi2 = 5pi/11 (1 - 2 sin^2 t)) moves the model mostly in
+      -x (dx = -0.56, dy = +0.19), and no sign or role swap of it makes y dominate: the OS cannot move
+      along the body y axis (F2 = G2 = 0), y comes only from rotating while moving, which the paper
+      found hard too (its KD y gait is Ostrowski's). Kept as printed, documented; PD_OS_2 is a
+      candidate that does move in y.
   PD_OS_3:
     system: os
     family: PD

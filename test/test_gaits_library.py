@@ -31,7 +31,7 @@ def outcomes():
 
 def test_the_library_covers_the_paper():
     expected = {f'{family}_{system}_{k}' for family in ('PK', 'PD', 'KD') for system in ('VS', 'OS')
-                for k in (1, 2, 3)} | {'EXP_1', 'EXP_2', 'EXP_3'}
+                for k in (1, 2, 3)} | {'EXP_1', 'EXP_2', 'EXP_3', 'PD_OS_2_PRINTED'}
     assert set(NAMES) == expected
     for name in NAMES:
         spec = get_spec(name)
@@ -111,6 +111,9 @@ def test_directions_are_in_the_data():
     ('gaits: {G: {system: vis, family: PD, phi1: "0", phi2: "0", claimed: x, moves: +x, colour: red}}',
      'unknown keys'),
     ('nothing: here', 'no "gaits:"'),
+    ('gaits: {G: {system: os, family: PD, zero_area: {poly1: [0, 1]}, claimed: x, moves: +x}}', 'f_sin'),
+    ('gaits: {G: {system: os, family: PD, zero_area: {f_sin: [1], poly1: [0, 1]}, phi1: "0", phi2: "0", '
+     'claimed: x, moves: +x}}', 'exactly one of'),
 ])
 def test_malformed_library_files_are_refused(tmp_path, text, reason):
     path = tmp_path / 'gaits.yaml'

@@ -16,6 +16,7 @@ import yaml
 from ..config import config_path
 from ..mechanics import PARAMETERS, make_model
 from .expression import ExpressionGait
+from .families import ZeroAreaGait
 from .kinematic import kinematic_gait
 
 FAMILIES = ('PK', 'PD', 'KD', 'experiment')
@@ -24,6 +25,7 @@ AXES = ('x', 'y', 'theta')
 DIRECTION = re.compile(r'^([+-]?)(x|y|theta)$')
 DEFAULT_DOMINANCE = 1.5
 LOOP_KEYS = {'start', 'first_direction', 'lengths', 'turn'}
+ZERO_AREA_KEYS = {'f_sin', 'f_cos', 'f_offset', 'poly1', 'poly2'}
 
 
 class UnknownGaitError(KeyError, ValueError):
@@ -71,6 +73,7 @@ class GaitSpec:
     phi1: Optional[str] = None
     phi2: Optional[str] = None
     loops: tuple = ()
+    zero_area: Optional[dict] = None
     dominance: float = DEFAULT_DOMINANCE
     classified: Optional[str] = None
     note: str = ''
@@ -86,9 +89,18 @@ class GaitSpec:
         return make_model(self.system, **self.params)
 
     def describe(self):
-        """(phi1, phi2) as text: the expressions, or how the PK loops are built."""
+        """(phi1, phi2) as text: the expressions, the Prop. 2 polynomials, or how PK loops are built."""
         if self.phi1 is not None:
             return self.phi1, self.phi2
+        if self.zero_area is not None:
+            za = self.zero_area
+            argument = 't' if np.isclose(self.period, 2.0 * np.pi) else f'2*pi*t/{self.period:.6g}'
+            f = _sum_text([za.get('f_offset', 0.0)] + [
+                (c, f'{kind}({k}*{argument})' if k > 1 else f'{kind}({argument})') for kind, key in (('sin', 'f_sin'), ('cos', 'f_cos'))
+                for k, c in enumerate(za.get(key, ()), start=1)])
+            return tuple(_sum_text([(c, 'f' if i == 1 else f'f**{i}') if i else c
+                                    for i, c in enumerate(poly)]) + f' with f = {f}'
+                         for poly in (za['poly1'], za.get('poly2', (0.0, 1.0))))
         text = '; '.join(f'loop from ({lp["start"][0]:.4g}, {lp["start"][1]:.4g}) towards '
                          f'({lp["first_direction"][0]:.3g}, {lp["first_direction"][1]:.3g}), sides '
                          f'{lp["lengths"][0]:.4g}, {lp["lengths"][1]:.4g} rad, turning '
@@ -100,13 +112,28 @@ class GaitSpec:
         return _build(self)
 
 
+def _sum_text(terms):
+    """'0.5 - 0.2*f + f**2' from [0.5, (-0.2, 'f'), (1, 'f**2')]; zero terms are left out."""
+    parts = []
+    for term in terms:
+        coefficient, factor = term if isinstance(term, tuple) else (term, '')
+        if coefficient:
+            magnitude = abs(coefficient)
+            body = f'{magnitude:g}*{factor}' if factor and magnitude != 1 else factor or f'{magnitude:g}'
+            parts.append(('-' if coefficient < 0 else '+', body))
+    if not parts:
+        return '0'
+    first_sign, first = parts[0]
+    return ('-' if first_sign == '-' else '') + first + ''.join(f' {sign} {body}' for sign, body in parts[1:])
+
+
 def _spec(name, entry):
     """Validate one YAML entry and turn it into a GaitSpec."""
     where = f'gait {name}'
     if not isinstance(entry, dict):
         raise ValueError(f'{where}: expected a mapping, got {type(entry).__name__}')
     known = {'system', 'family', 'params', 'period', 'claimed', 'moves', 'phi1', 'phi2', 'loops',
-             'dominance', 'classified', 'note', 'disagreement'}
+             'zero_area', 'dominance', 'classified', 'note', 'disagreement'}
     unknown = set(entry) - known
     if unknown:
         raise ValueError(f'{where}: unknown keys {sorted(unknown)}')
@@ -122,9 +149,14 @@ def _spec(name, entry):
         raise ValueError(f'{where}: parameters {sorted(set(params) - set(PARAMETERS[system]))} are not '
                          f'{system} parameters {PARAMETERS[system]}')
     expressions = entry.get('phi1'), entry.get('phi2')
-    loops = entry.get('loops')
-    if (expressions != (None, None)) == (loops is not None) or (loops is None and None in expressions):
-        raise ValueError(f'{where}: give either both phi1 and phi2, or loops')
+    loops, zero_area = entry.get('loops'), entry.get('zero_area')
+    kinds = (expressions != (None, None)) + (loops is not None) + (zero_area is not None)
+    if kinds != 1 or (expressions != (None, None) and None in expressions):
+        raise ValueError(f'{where}: give exactly one of: both phi1 and phi2, loops, zero_area')
+    if zero_area is not None and (not isinstance(zero_area, dict) or not {'f_sin', 'poly1'} <= set(zero_area)
+                                  or not set(zero_area) <= ZERO_AREA_KEYS):
+        raise ValueError(f'{where}: zero_area needs f_sin and poly1, and may have '
+                         f'{sorted(ZERO_AREA_KEYS - {"f_sin", "poly1"})}')
     for k, loop in enumerate(loops or []):
         if not isinstance(loop, dict) or set(loop) != LOOP_KEYS:
             raise ValueError(f'{where}: loop {k} needs exactly the keys {sorted(LOOP_KEYS)}')
@@ -133,7 +165,7 @@ def _spec(name, entry):
                     claimed=Direction.parse(entry.get('claimed'), where),
                     moves=Direction.parse(entry.get('moves'), where),
                     phi1=expressions[0], phi2=expressions[1],
-                    loops=tuple(loops or ()), dominance=float(entry.get('dominance', DEFAULT_DOMINANCE)),
+                    loops=tuple(loops or ()), zero_area=zero_area, dominance=float(entry.get('dominance', DEFAULT_DOMINANCE)),
                     classified=entry.get('classified'), note=str(entry.get('note', '')),
                     disagreement=str(entry.get('disagreement', '')))
 
@@ -214,6 +246,8 @@ def _build(spec):
     if key not in _BUILT:
         if spec.phi1 is not None:
             _BUILT[key] = ExpressionGait(spec.phi1, spec.phi2, period=spec.period, name=spec.name)
+        elif spec.zero_area is not None:
+            _BUILT[key] = ZeroAreaGait(**spec.zero_area, period=spec.period, name=spec.name)
         else:
             _BUILT[key] = kinematic_gait(spec.model(), spec.loops, period=spec.period, name=spec.name)
     return _BUILT[key]

@@ -1,5 +1,7 @@
 """List the paper's named gaits: expressions, period, family, claimed direction, the §8 classification
-and the displacement of one period from rest, each on the model parameters the gait is stated for.
+and the displacement of one period from rest, each on the model parameters the gait is stated for,
+and which limits of robot.yaml (joint angle, velocity, acceleration, singular margin on the robot's
+model) the gait would violate on the robot.
 
 Examples:
   list_gaits
@@ -12,7 +14,9 @@ import json
 
 import numpy as np
 
+from ..config import load_parameters, model_from_parameters
 from ..gaits.classification import classify
+from ..gaits.feasibility import Limits, violations
 from ..gaits.library import gait_names, get_spec
 from ..mechanics import simulate
 from . import cli
@@ -24,12 +28,28 @@ def build_parser():
     parser.add_argument('--system', choices=('vis', 'os'), help='only the gaits of this system')
     parser.add_argument('--json', action='store_true', help='print a JSON list, one object per gait')
     parser.add_argument('--no-analysis', action='store_true',
-                        help='skip simulation and classification (fast: the data only)')
+                        help='skip simulation, classification and the limit check (the data only)')
+    parser.add_argument('--config', help="robot.yaml whose limits are checked (default: the package's)")
     return parser
 
 
-def describe(spec, analyse=True):
-    """One gait as plain data; with ``analyse``, also its classification and one-period displacement."""
+def robot_check(robot):
+    """``check(spec, gait)`` -> violations of robot.yaml's limits (joints and the singular margin on
+    the robot's own model), None for a gait of another system."""
+    limits = Limits.from_parameters(robot)
+    model = model_from_parameters(robot)
+
+    def check(spec, gait):
+        if spec.system != model.system:
+            return None                     # another machine's joints: the robot's limits do not apply
+        return [str(v) for v in violations(gait, limits, model=model,
+                                           joint_names=tuple(robot['joint_names']))]
+    return check
+
+
+def describe(spec, analyse=True, check=None):
+    """One gait as plain data; with ``analyse``, also its classification and one-period displacement;
+    with ``check`` (see :func:`robot_check`), the robot limits it violates."""
     phi1, phi2 = spec.describe()
     row = {'name': spec.name, 'system': spec.system, 'params': spec.params, 'phi1': phi1, 'phi2': phi2,
            'period': spec.period, 'family': spec.family, 'claimed': str(spec.claimed),
@@ -42,6 +62,8 @@ def describe(spec, analyse=True):
         row.update(classification=classification.family, volumes=classification.volumes.tolist(),
                    rho_max=classification.rho_max, displacement={'x': x, 'y': y, 'theta': theta},
                    min_margin=float(np.min(result.margin)))
+    if check is not None:
+        row['robot_limits'] = check(spec, spec.build())
     return row
 
 
@@ -59,6 +81,8 @@ def _print_row(row):
               + ' '.join(f'{v:+.4g}' for v in row['volumes'])
               + f"  max|rho| {row['rho_max']:.3g}  one period: x {d['x']:+.5f} y {d['y']:+.5f} "
                 f"theta {d['theta']:+.5f}")
+    if row.get('robot_limits'):
+        print('  violates the robot limits: ' + '; '.join(row['robot_limits']))
     if row['disagreement']:
         print(f"  disagrees with the paper: {row['disagreement']}")
 
@@ -69,7 +93,8 @@ def main(argv=None):
     def work():
         names = args.names or gait_names(args.system)
         specs = [get_spec(name) for name in names]
-        rows = [describe(spec, analyse=not args.no_analysis) for spec in specs
+        check = None if args.no_analysis else robot_check(load_parameters(args.config))
+        rows = [describe(spec, analyse=not args.no_analysis, check=check) for spec in specs
                 if args.system is None or spec.system == args.system]
         if args.json:
             print(json.dumps(rows))
