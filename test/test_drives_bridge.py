@@ -147,6 +147,10 @@ def test_slew_limiter_reaches_a_step_without_overshoot():
     assert max(trace) <= 1.0 + 1e-9 and trace[-1] == pytest.approx(1.0)
     # The fastest bang-bang move over 1 rad at 4 rad/s, 40 rad/s^2 takes 0.35 s = 70 periods.
     assert first_index(trace, lambda p: p > 0.999) <= 80
+    # A goal beyond the limit, with feed-forward: the command rests at the limit, velocity zero.
+    for _ in range(300):
+        p, v = lim.step(np.array([10.0]), np.array([4.0]))
+    assert p[0] == 2.4 and v[0] == 0.0
 
 
 def test_command_timeout_holds_then_disables(rig):

@@ -96,7 +96,10 @@ class SlewLimiter:
         feedback = np.sign(e) * np.minimum(braking, np.abs(e) / self.dt)
         wanted = np.clip(ff + feedback, -vmax, vmax)
         self.v = self.v + np.clip(wanted - self.v, -amax * self.dt, amax * self.dt)
-        self.p = np.clip(self.p + self.v * self.dt, -pmax, pmax)
+        moved = self.p + self.v * self.dt
+        # At a joint limit the position wins: no velocity feed-forward pushing beyond it.
+        self.v = np.where(np.abs(moved) > pmax, 0.0, self.v)
+        self.p = np.clip(moved, -pmax, pmax)
         return self.p.copy(), self.v.copy()
 
 
