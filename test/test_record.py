@@ -89,6 +89,9 @@ def test_every_topic_recorded_in_order_with_stamps(ros, tmp_path):
             recorder.message_counts
         type_hashes = {topic: str(source.get_publishers_info_by_topic(topic)[0].topic_type_hash)
                        for topic in publishers}
+        last = MESSAGES_PER_TOPIC - 1
+        # Read straight from the CDR bytes: the newest header stamp per topic.
+        assert recorder.latest_stamp == {topic: last * 10**9 + 7 * last for topic in publishers}
     finally:
         executor.shutdown()
         spinner.join(timeout=10)

@@ -7,6 +7,7 @@ time with ``use_sim_time``). Parameters: see :attr:`Recorder.PARAMETERS` (``reco
 """
 import importlib
 import re
+import struct
 from datetime import datetime, timezone
 
 from rclpy.node import Node
@@ -30,6 +31,15 @@ def message_class(msgtype):
     if not match:
         raise ValueError(f'not a ROS 2 message type name: {msgtype!r}')
     return getattr(importlib.import_module(f'{match[1]}.msg'), match[2])
+
+
+def header_stamp_ns(data):
+    """Header stamp [ns] of a little-endian CDR message that starts with a std_msgs/Header (every
+    experiment topic does), read without deserializing; None for anything shorter or big-endian."""
+    if len(data) < 12 or data[1] != 1:
+        return None
+    sec, nanosec = struct.unpack_from('<iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 def default_bag_path():
@@ -103,7 +113,7 @@ class Recorder(Node):
                                            robot=robot)
         write_experiment_metadata(self.bag.path, metadata)
         self._subscriptions_by_topic = {}
-        self.last_written = {}                  # topic -> receipt time [ns] of its newest message
+        self.latest_stamp = {}                  # topic -> newest header stamp [ns] written
         # Also flush when messages stop coming, so a crash after the last message loses nothing.
         self._flusher = self.create_timer(self.bag.flush_period, self.bag.flush)
         self._discovery = self.create_timer(values['discovery_period'], self._subscribe_discovered)
@@ -153,10 +163,11 @@ class Recorder(Node):
         self.get_logger().debug(f'subscribed to {topic} ({msgtype}, reliable={reliable})')
 
     def _write(self, topic, data):
-        received = self.get_clock().now().nanoseconds
         try:
-            self.bag.write(topic, received, data)
-            self.last_written[topic] = received
+            self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+            stamp = header_stamp_ns(data)
+            if stamp is not None:
+                self.latest_stamp[topic] = max(stamp, self.latest_stamp.get(topic, 0))
         except BagClosedError:
             pass  # a message still in flight while close() ran: the recording has ended
 

@@ -19,7 +19,6 @@ import can
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -33,7 +32,6 @@ from snakeboard_gaits.drives.sim import SimControllers, SimRunner
 from snakeboard_gaits.estimation import ReducedEstimator
 from snakeboard_gaits.mechanics import PARAMETERS
 from snakeboard_gaits.nodes.can_bridge import CanBridgeNode
-from snakeboard_gaits.nodes.common import stamp_ns
 from snakeboard_gaits.nodes.estimator import Estimator
 from snakeboard_gaits.nodes.gait_generator import GaitGenerator, load_gait
 from snakeboard_gaits.nodes.plant_sim import PlantSim
@@ -123,24 +121,6 @@ class GaitMonitor:
                 self.finished.set()
 
 
-class Progress:
-    """Newest stamps [ns] of the estimator's and the twin's outputs, to wait until both caught up."""
-
-    def __init__(self, node):
-        self.latest = {'predicted_pose': 0, 'measured_pose': 0}
-        for topic in self.latest:
-            node.create_subscription(PoseStamped, topic, self._callback(topic), 50)
-
-    def _callback(self, topic):
-        def store(msg):
-            self.latest[topic] = max(self.latest[topic], stamp_ns(msg.header.stamp))
-        return store
-
-    def reached(self, stamp, topics):
-        """True once every one of ``topics`` has an output stamped at or after ``stamp``."""
-        return all(self.latest[topic] >= stamp for topic in topics)
-
-
 class ClockPublisher:
     """Publishes /clock from the wall clock (for --use-sim-time) at 1 kHz."""
 
@@ -188,7 +168,6 @@ class ExperimentRun:
         common = [Parameter('use_sim_time', value=True)] if args.use_sim_time else []
         self.control = rclpy.create_node('run_experiment', parameter_overrides=common)
         self.monitor = GaitMonitor(self.control)
-        self.progress = Progress(self.control)
         self.clock = ClockPublisher(self.control) if args.use_sim_time else None
         generator_params = [Parameter('gait', value=args.gait), Parameter('cycles', value=args.cycles),
                             Parameter('period', value=args.period),
@@ -311,14 +290,9 @@ class ExperimentRun:
         # The ramp home; then the estimator and the twin, which may lag on a busy machine, catch up.
         time.sleep(self.generator.params['ramp_time'])
         end = self.generator.get_clock().now().nanoseconds
-        topics = ['predicted_pose'] + ([] if self.twin is None else ['measured_pose'])
-        _wait(lambda: self.progress.reached(end, topics), 60.0,
-              'the estimator and the twin to catch up with the joint states')
-        # The recorder takes its messages in order: one received after this moment means it has
-        # written everything published before.
-        now = self.recorder.get_clock().now().nanoseconds
-        _wait(lambda: all(self.recorder.last_written.get('/' + topic, 0) > now for topic in topics), 30.0,
-              'the recorder to write the last outputs')
+        topics = ['/predicted_pose'] + ([] if self.twin is None else ['/measured_pose'])
+        _wait(lambda: all(self.recorder.latest_stamp.get(topic, 0) >= end for topic in topics), 60.0,
+              'the estimator\'s and the twin\'s outputs up to the end of the motion in the bag')
         return self.bag
 
     def close(self):

@@ -1,0 +1,87 @@
+"""Benchmark of the simulated experiment chain (run_experiment's nodes in one process).
+
+Prints the CPU time each node's callbacks take (thread CPU time, so waiting is not counted), the
+CPU of the bridge's and the simulated controllers' own threads, per second of experiment (= the
+share of one core at the default rates), and the real-time factor the chain could reach if it ran
+on simulated time: experiment duration / CPU time of the whole process. The nodes' time comes from
+the wall clock here (the CAN bridge and the simulated motors keep real time in their threads).
+
+    .venv/bin/python benchmarks/bench_experiment.py [--gait KD_VS_1] [--cycles 2] [--period 4]
+"""
+import argparse
+import functools
+import os
+import sys
+import tempfile
+import time
+from collections import defaultdict
+
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+
+from snakeboard_gaits.tools import run_experiment
+
+
+def timed(callback, totals, key):
+    """``callback`` that adds its thread CPU time to ``totals[key]``."""
+    @functools.wraps(callback)
+    def wrapper(*args, **kwargs):
+        start = time.thread_time()
+        try:
+            return callback(*args, **kwargs)
+        finally:
+            totals[key] += time.thread_time() - start
+    return wrapper
+
+
+def instrument(node, totals):
+    """Wrap every subscription, timer and service callback of ``node``."""
+    for entity in (*node.subscriptions, *node.timers, *node.services):
+        entity.callback = timed(entity.callback, totals, node.get_name())
+
+
+def thread_cpu(thread):
+    """CPU seconds a running thread has used."""
+    return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--gait', default='KD_VS_1')
+    parser.add_argument('--cycles', type=int, default=2)
+    parser.add_argument('--period', type=float, default=4.0)
+    options = parser.parse_args()
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+    with tempfile.TemporaryDirectory() as tmp:
+        args = run_experiment.build_parser().parse_args(
+            ['--gait', options.gait, '--cycles', str(options.cycles), '--period', str(options.period),
+             '-o', os.path.join(tmp, 'bag'), '--no-analysis'])
+        rclpy.init(args=['bench', '--ros-args', '--params-file', args.robot],
+                   signal_handler_options=SignalHandlerOptions.NO)
+        sys.setswitchinterval(0.0005)
+        totals = defaultdict(float)
+        run = run_experiment.ExperimentRun(args)
+        for node in run.nodes:
+            instrument(node, totals)
+        cpu0, wall0 = time.process_time(), time.monotonic()
+        try:
+            run.run()
+            wall = time.monotonic() - wall0
+            threads = {'can_bridge (control thread)': run.bridge.runner,
+                       'simulated controllers (thread)': run.sim_runner}
+            thread_totals = {name: thread_cpu(t) for name, t in threads.items() if t is not None}
+            cpu = time.process_time() - cpu0
+        finally:
+            run.close()
+            rclpy.try_shutdown()
+    print(f'experiment: {options.gait}, {options.cycles} x {options.period:g} s, {wall:.1f} s wall time')
+    print(f'{"part":34s} {"CPU [s]":>8s} {"share of a core":>16s}')
+    for name, seconds in sorted({**totals, **thread_totals}.items(), key=lambda kv: -kv[1]):
+        print(f'{name:34s} {seconds:8.2f} {100 * seconds / wall:15.1f}%')
+    print(f'{"whole process":34s} {cpu:8.2f} {100 * cpu / wall:15.1f}%')
+    print(f'real-time factor on simulated time (wall / process CPU): {wall / cpu:.2f}')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,102 @@
+"""run_experiment end to end on the simulated robot: for several named gaits the twin moves in the
+gait's claimed direction, and with the twin's parameters equal to the estimator's the prediction
+agrees with the measurement within a bound that follows from the sample rates."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from snakeboard_gaits.analysis.experiment import PoseSeries, relative_displacements
+from snakeboard_gaits.gaits.library import get_spec
+from snakeboard_gaits.plant import Twin, vis_plant
+from snakeboard_gaits.recording import read_bag
+from snakeboard_gaits.tools.analyze_experiment import analyze_bag
+
+# Claimed directions at the robot's R = 2H: KD_VS_1 +x, KD_VS_2 -y, KD_VS_3 +theta (gait library);
+# periods [s] short for the test but within the 4 rad/s joint velocity limit.
+GAITS = {'KD_VS_1': 2.5, 'KD_VS_2': 4.0, 'KD_VS_3': 3.5}
+AXIS = {'x': 0, 'y': 1, 'theta': 2}
+MOCAP_RATE = 120.0
+
+
+def run(tmp_path, gait, *extra):
+    bag = tmp_path / gait
+    result = subprocess.run(
+        [sys.executable, '-m', 'snakeboard_gaits.tools.run_experiment', '--gait', gait,
+         '--period', str(GAITS.get(gait, 2.5)),
+         '--cycles', '1', '--ramp-time', '0.5', '--feedback-rate', '50', '-o', str(bag), *extra],
+        capture_output=True, text=True, timeout=240)
+    return bag, result
+
+
+@pytest.mark.parametrize('gait', GAITS)
+def test_chain_moves_the_twin_as_claimed_and_prediction_matches(tmp_path, gait):
+    bag, result = run(tmp_path, gait, '--twin-like-model', '--twin', 'mocap.position_noise=0',
+                      '--twin', 'mocap.angle_noise=0')
+    assert result.returncode == 0, result.stderr[-3000:]
+    for row in ('commanded gait', 'predicted displacement', 'measured displacement', 'difference',
+                'joint tracking', 'bag', 'report and plots'):
+        assert row in result.stdout
+    experiment, analysis, _ = analyze_bag(bag)
+    assert len(analysis.boundaries) == 2 and not analysis.prediction.rejected
+    measured = relative_displacements(experiment.measured, analysis.boundaries)[0]
+    predicted = relative_displacements(analysis.predicted, analysis.boundaries)[0]
+    # Direction: the claimed coordinate moves with the claimed sign, clearly (the exact symmetry of
+    # the ideal gait from rest does not survive the ramp-in, which starts the cycle with momentum,
+    # and the tracking lag, so the other coordinates drift too).
+    claimed = get_spec(gait).claimed
+    assert claimed.sign * measured[AXIS[claimed.axis]] > 5e-3, measured
+    # With equal parameters the twin's full dynamics and the estimator's reduced model agree on
+    # the same joint samples (cubic Hermite in between): replay the recorded samples through the
+    # twin and compare at two joint-sample times, where the prediction is computed; the twin's
+    # 120 Hz frames are interpolated there linearly: error at most max|second derivative| dt^2 / 8
+    # per end (the integration tolerances of both are orders of magnitude below).
+    twin = twin_replay(experiment)
+    dt = 1.0 / MOCAP_RATE
+    second = np.diff(twin.pose, 2, axis=0) / dt ** 2
+    bound = 2.0 * np.abs(second).max(axis=0) * dt ** 2 / 8.0 + 1e-6
+    replayed = relative_displacements(twin, analysis.boundaries)[0]
+    assert np.all(np.abs(predicted - replayed) <= bound), (predicted, replayed, bound)
+    # The live twin is that replay, unless it lost joint states: it integrates each sample in about
+    # 4 ms of a shared interpreter, and the joint-state publisher keeps only 10 for a slow reader.
+    # Losses coarsen its joint path; 15 % of the displacement covers them on a busy machine.
+    assert np.all(np.abs(measured - replayed) <= 0.15 * np.abs(replayed).max() + bound), \
+        (measured, replayed)
+
+
+def twin_replay(experiment):
+    """The twin of the run's parameters fed with the recorded joint states: its exact poses."""
+    params = {name: experiment.metadata['twin'][f'twin.{name}'] for name in ('m', 'j', 'R', 'H', 'm0', 'j0')}
+    twin = Twin(vis_plant(**params), rate=MOCAP_RATE, max_gap=experiment.metadata['twin']['twin.max_gap'])
+    frames = []
+    for t, r, rdot in zip(experiment.joints.t, experiment.joints.r, experiment.joints.rdot):
+        twin.add_joint_sample(t, r, rdot)
+        frames += twin.pop_frames()
+    return PoseSeries(np.array([f.stamp for f in frames]), np.array([f.true_pose for f in frames]))
+
+
+def test_default_twin_differs_from_the_model_and_everything_is_recorded(tmp_path):
+    # The default twin has a massive middle link, the estimator's model none: the prediction
+    # overshoots the measured forward motion of KD_VS_1 (as the paper's experiments saw).
+    bag, result = run(tmp_path, 'KD_VS_1')
+    assert result.returncode == 0, result.stderr[-3000:]
+    experiment, analysis, report = analyze_bag(bag)
+    measured = relative_displacements(experiment.measured, analysis.boundaries)[0]
+    predicted = relative_displacements(analysis.predicted, analysis.boundaries)[0]
+    assert measured[0] > 0 and predicted[0] > 1.2 * measured[0]
+    topics = read_bag(bag)
+    for topic in ('/joint_setpoints', '/joint_states', '/predicted_pose', '/predicted_odom',
+                  '/predicted_path', '/estimator_internals', '/measured_pose', '/diagnostics'):
+        assert topics.get(topic), topic
+    assert experiment.metadata['twin']['twin.m0'] > 0 and experiment.metadata['gait']['name'] == 'KD_VS_1'
+    assert report.exists() and (report.parent / 'trajectory.png').exists()
+
+
+def test_bad_options_are_refused_before_anything_moves(tmp_path):
+    result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.run_experiment', '--real-robot'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and '--can-interface' in result.stderr
+    bag, result = run(tmp_path, 'NO_SUCH_GAIT')
+    assert result.returncode == 1 and 'NO_SUCH_GAIT' in result.stderr
+    assert not bag.exists()
