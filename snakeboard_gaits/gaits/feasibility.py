@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SAMPLES = 4001           # per period; the gaits are smooth, so a peak between samples is ~1e-7 lower
+SAMPLES = 4001           # per period: a smooth peak between samples is missed by ~(w dt)^2 / 8 relative
+                         # (3e-7 for the fundamental of a 2 pi s gait, 3e-6 for its 3rd harmonic)
 JOINTS = ('front_joint', 'rear_joint')
 
 
