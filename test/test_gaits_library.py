@@ -120,3 +120,14 @@ def test_malformed_library_files_are_refused(tmp_path, text, reason):
     path.write_text(text)
     with pytest.raises(ValueError, match=reason):
         load_library(path)
+
+
+def test_pd_vs_1_reverses_at_r_2h_and_with_a_half_period_shift():
+    # NOTES.md: PD_VS_1 moves +x at R = H, reverses at R = 2H (EXP_1) and with a half-period shift
+    from snakeboard_gaits.gaits.expression import ExpressionGait
+    spec = get_spec('PD_VS_1')
+    shifted = ExpressionGait(spec.phi1.replace('(t)', '(t + pi)'), spec.phi2.replace('(t)', '(t + pi)'))
+    x = {(name, label): simulate(get_spec(name).model(), gait).final_pose[0]
+         for name in ('PD_VS_1', 'EXP_1') for label, gait in (('as is', spec.build()), ('shifted', shifted))}
+    assert x['PD_VS_1', 'as is'] > 0 and x['EXP_1', 'as is'] < 0
+    assert x['PD_VS_1', 'shifted'] < 0 and x['EXP_1', 'shifted'] > 0
