@@ -131,3 +131,19 @@ def test_pd_vs_1_reverses_at_r_2h_and_with_a_half_period_shift():
          for name in ('PD_VS_1', 'EXP_1') for label, gait in (('as is', spec.build()), ('shifted', shifted))}
     assert x['PD_VS_1', 'as is'] > 0 and x['EXP_1', 'as is'] < 0
     assert x['PD_VS_1', 'shifted'] < 0 and x['EXP_1', 'shifted'] > 0
+
+
+@pytest.mark.parametrize('name', ['EXP_1', 'EXP_2', 'EXP_3'])
+def test_experiment_gaits_on_the_robot_move_the_same_way_and_are_feasible(name):
+    # config/robot.yaml describes the board as built (R = 2H, j = m R^2): a scaled copy of the paper's
+    # experiment geometry, so the direction must carry over; and the gait must respect its limits
+    from snakeboard_gaits.config import load_parameters, model_from_parameters
+    from snakeboard_gaits.gaits.feasibility import Limits, violations
+    robot = load_parameters()
+    model = model_from_parameters(robot, m0=0.0, j0=0.0)
+    spec, gait = get_spec(name), get_gait(name)
+    pose = simulate(model, gait).final_pose
+    axis = spec.moves.index
+    assert np.sign(pose[axis]) == spec.moves.sign
+    assert abs(pose[axis]) >= spec.dominance * np.delete(np.abs(pose), axis).max()
+    assert violations(gait, Limits.from_parameters(robot), model=model) == []
