@@ -29,7 +29,8 @@ def timed(repeats, work):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--repeats', type=int, default=5, help='runs per measurement (best is printed)')
     args = parser.parse_args()
     n = args.repeats
@@ -41,7 +42,8 @@ def main():
     print(f'  evaluate 1 sample {timed(n * 20, lambda: gait.evaluate(t1))[0] * 1e6:.1f} us, '
           f'2000 samples {timed(n * 20, lambda: gait.evaluate(t2000))[0] * 1e6:.1f} us')
     polygon = rectangle((0.1, 0.0), (0.4, 0.3), blend=0.5)
-    print(f'smoothed rectangle: evaluate 2000 samples {timed(n * 20, lambda: polygon.evaluate(t2000))[0] * 1e6:.1f} us')
+    seconds = timed(n * 20, lambda: polygon.evaluate(t2000))[0]
+    print(f'smoothed rectangle: evaluate 2000 samples {seconds * 1e6:.1f} us')
 
     for name in [g for g in gait_names() if get_spec(g).family == 'PK']:
         spec = get_spec(name)

@@ -30,7 +30,8 @@ def test_null_directions_of_random_indefinite_forms():
     # closed form of the slopes: a + 2 b m + c m^2 = 0 for m = u2 / u1 (where c != 0)
     m = np.sort(np.stack([first[:, 1] / first[:, 0], second[:, 1] / second[:, 0]]), axis=0)
     ai, bi, ci = a[indefinite], b[indefinite], c[indefinite]
-    roots = np.sort(np.stack([(-bi - np.sqrt(bi**2 - ai * ci)) / ci, (-bi + np.sqrt(bi**2 - ai * ci)) / ci]), axis=0)
+    root = np.sqrt(bi**2 - ai * ci)
+    roots = np.sort(np.stack([(-bi - root) / ci, (-bi + root) / ci]), axis=0)
     np.testing.assert_allclose(m, roots, rtol=1e-8)
     with pytest.raises(NoNullDirectionError, match=r'at \(phi1, phi2\) = \(0\.5, -0\.25\)'):
         null_directions(np.array([[[2.0, 0.1], [0.1, 1.0]]]), r=np.array([[0.5, -0.25]]))

@@ -96,7 +96,8 @@ class GaitSpec:
             za = self.zero_area
             argument = 't' if np.isclose(self.period, 2.0 * np.pi) else f'2*pi*t/{self.period:.6g}'
             f = _sum_text([za.get('f_offset', 0.0)] + [
-                (c, f'{kind}({k}*{argument})' if k > 1 else f'{kind}({argument})') for kind, key in (('sin', 'f_sin'), ('cos', 'f_cos'))
+                (c, f'{kind}({k}*{argument})' if k > 1 else f'{kind}({argument})')
+                for kind, key in (('sin', 'f_sin'), ('cos', 'f_cos'))
                 for k, c in enumerate(za.get(key, ()), start=1)])
             return tuple(_sum_text([(c, 'f' if i == 1 else f'f**{i}') if i else c
                                     for i, c in enumerate(poly)]) + f' with f = {f}'
@@ -165,7 +166,8 @@ def _spec(name, entry):
                     claimed=Direction.parse(entry.get('claimed'), where),
                     moves=Direction.parse(entry.get('moves'), where),
                     phi1=expressions[0], phi2=expressions[1],
-                    loops=tuple(loops or ()), zero_area=zero_area, dominance=float(entry.get('dominance', DEFAULT_DOMINANCE)),
+                    loops=tuple(loops or ()), zero_area=zero_area,
+                    dominance=float(entry.get('dominance', DEFAULT_DOMINANCE)),
                     classified=entry.get('classified'), note=str(entry.get('note', '')),
                     disagreement=str(entry.get('disagreement', '')))
 
