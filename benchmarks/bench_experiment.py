@@ -79,6 +79,8 @@ def main():
     print(f'{"part":34s} {"CPU [s]":>8s} {"share of a core":>16s}')
     for name, seconds in sorted({**totals, **thread_totals}.items(), key=lambda kv: -kv[1]):
         print(f'{name:34s} {seconds:8.2f} {100 * seconds / wall:15.1f}%')
+    rest = cpu - sum(totals.values()) - sum(thread_totals.values())
+    print(f'{"executor, DDS, start-up (the rest)":34s} {rest:8.2f} {100 * rest / wall:15.1f}%')
     print(f'{"whole process":34s} {cpu:8.2f} {100 * cpu / wall:15.1f}%')
     print(f'real-time factor on simulated time (wall / process CPU): {wall / cpu:.2f}')
 
