@@ -13,6 +13,9 @@ from snakeboard_gaits.drives.config import BridgeConfig
 from snakeboard_gaits.drives.sim.controllers import STEP, SimControllers
 
 _channels = itertools.count()
+# Configuration is the one real-time part (SDO answers need the helper thread to run): generous
+# timeouts so a loaded machine does not fail it. Tests of silent controllers set their own.
+CONFIGURE_MARGINS = {'can.cia402.sdo_timeout': 2.0, 'can.answer_timeout': 5.0}
 
 
 class SimClock:
@@ -43,15 +46,16 @@ class Lockstep:
     Parameters
     ----------
     parameters : dict
-        Flat parameters over :data:`~snakeboard_gaits.drives.config.DEFAULTS` (the bus is forced to
-        a fresh ``virtual`` channel).
+        Flat parameters over :data:`CONFIGURE_MARGINS` and
+        :data:`~snakeboard_gaits.drives.config.DEFAULTS` (the bus is forced to a fresh ``virtual``
+        channel).
     bus_factory : callable
         Opens the bridge's bus (``can.Bus`` by default; tests wrap it to inject failures).
     """
 
     def __init__(self, parameters=None, bus_factory=can.Bus):
         channel = f'lockstep-{next(_channels)}-{id(self)}'
-        params = {**(parameters or {}), 'can.interface': 'virtual', 'can.channel': channel}
+        params = {**CONFIGURE_MARGINS, **(parameters or {}), 'can.interface': 'virtual', 'can.channel': channel}
         self.config = BridgeConfig.from_parameters(params)
         self.clock = SimClock()
         self.sim_bus = can.Bus(interface='virtual', channel=channel)
