@@ -26,7 +26,7 @@ JOINTS = ['front_joint', 'rear_joint']
 _channels = itertools.count()
 # Wider watchdog and staleness margins than on the robot: here the bridge, the simulated drives and
 # two executors share one interpreter on a loaded 2-core machine.
-MARGINS = {'can.drive_heartbeat_timeout': 0.5, 'can.feedback_timeout_periods': 60}
+MARGINS = {'can.drive_heartbeat_timeout': 0.5, 'can.feedback_timeout_periods': 60, 'can.cia402.sdo_timeout': 2.0}
 
 
 def bridge_parameters(channel, protocol):

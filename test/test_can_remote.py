@@ -61,6 +61,7 @@ def config_file(tmp_path, protocol, interface, channel):
     can_section = document['/**']['ros__parameters']['can']
     can_section.update({'protocol': protocol, 'interface': interface, 'channel': channel,
                         'drive_heartbeat_timeout': DRIVE_TIMEOUT, 'feedback_timeout_periods': 40})
+    can_section['cia402']['sdo_timeout'] = 2.0
     path = tmp_path / 'robot.yaml'
     path.write_text(yaml.safe_dump(document))
     return path
