@@ -147,3 +147,14 @@ def test_experiment_gaits_on_the_robot_move_the_same_way_and_are_feasible(name):
     assert np.sign(pose[axis]) == spec.moves.sign
     assert abs(pose[axis]) >= spec.dominance * np.delete(np.abs(pose), axis).max()
     assert violations(gait, Limits.from_parameters(robot), model=model) == []
+
+
+def test_pk_gait_rebuilt_on_the_robots_board_keeps_rho_zero_there():
+    # the stated gait is PK on the paper's board only; rebuilt on the robot's (R = 2H) it is PK there
+    from snakeboard_gaits.config import load_parameters, model_from_parameters
+    robot = model_from_parameters(load_parameters(), m0=0.0, j0=0.0)
+    spec = get_spec('PK_VS_1')
+    stated, rebuilt = spec.build(), spec.build(model=robot)
+    assert rebuilt is not stated and spec.build(model=robot) is rebuilt          # cached per model
+    on_robot = [np.max(np.abs(simulate(robot, gait).rho)) for gait in (stated, rebuilt)]
+    assert on_robot[1] < 1e-10 < 1e-4 < on_robot[0]

@@ -108,9 +108,18 @@ class GaitSpec:
                          f'{"left" if lp["turn"] > 0 else "right"}' for lp in self.loops)
         return (f'integral curves of the rho_dot = 0 directions: {text}',) * 2
 
-    def build(self):
-        """The gait (cached per name)."""
-        return _build(self)
+    def build(self, model=None):
+        """The gait (cached).
+
+        Parameters
+        ----------
+        model : optional
+            For a PK gait, the model whose direction field its loops follow (default: the stated
+            parameters). On another board (e.g. the robot's) the same loop parameters give the
+            integral curves of that board's field, so rho stays 0 there; they may also leave its
+            region with null directions (NoNullDirectionError). Other families ignore it.
+        """
+        return _build(self, model if self.loops else None)
 
 
 def _sum_text(terms):
@@ -239,17 +248,18 @@ def get_gait(name):
     return get_spec(name).build()
 
 
-_BUILT = {}      # repr(spec) -> gait: PK loops take a second or two to build
+_BUILT = {}      # (repr(spec), PK model) -> gait: PK loops take a second or two to build
 
 
-def _build(spec):
-    """Build (once per distinct spec) the gait a spec describes."""
-    key = repr(spec)
+def _build(spec, model):
+    """Build (once per distinct spec and PK model) the gait a spec describes."""
+    key = (repr(spec), None if model is None else (model.system, repr(model.params)))
     if key not in _BUILT:
         if spec.phi1 is not None:
             _BUILT[key] = ExpressionGait(spec.phi1, spec.phi2, period=spec.period, name=spec.name)
         elif spec.zero_area is not None:
             _BUILT[key] = ZeroAreaGait(**spec.zero_area, period=spec.period, name=spec.name)
         else:
-            _BUILT[key] = kinematic_gait(spec.model(), spec.loops, period=spec.period, name=spec.name)
+            _BUILT[key] = kinematic_gait(spec.model() if model is None else model, spec.loops,
+                                         period=spec.period, name=spec.name)
     return _BUILT[key]
