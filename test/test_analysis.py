@@ -13,7 +13,7 @@ from snakeboard_gaits.analysis.experiment import (PoseSeries, compose_batch, inv
 from snakeboard_gaits.analysis.prediction import predict
 from snakeboard_gaits.analysis.synthetic import write_experiment_bag
 from snakeboard_gaits.gaits.base import SinusoidGait
-from snakeboard_gaits.mechanics import make_model, simulate
+from snakeboard_gaits.mechanics import simulate
 
 ROBOT = {'system': 'vis', 'joint_names': ['front_joint', 'rear_joint'], 'm': 1.0, 'j': 0.04, 'R': 0.2,
          'H': 0.1, 'm0': 0.3, 'j0': 0.002}

@@ -7,13 +7,10 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from snakeboard_gaits.analysis import model_from_config
 from snakeboard_gaits.analysis.analyze import analyze
 from snakeboard_gaits.analysis.experiment import load_experiment
 from snakeboard_gaits.analysis.report import write_report
-from snakeboard_gaits.mechanics import SingularConfigurationError
 from snakeboard_gaits.recording import load_robot_config
 
 
@@ -84,7 +81,7 @@ def main(argv=None):
         out = Path(args.out) / Path(bag).name if args.out else None
         try:
             _, analysis, report = analyze_bag(bag, robot, args.period, args.start, out)
-        except (OSError, ValueError, KeyError, SingularConfigurationError) as err:
+        except (OSError, ValueError, KeyError) as err:
             print(f'analyze_experiment: {bag}: {err}', file=sys.stderr)
             status = 1
             continue

@@ -205,7 +205,8 @@ class ExperimentRun:
                'can.feedback_timeout_periods': periods, 'can.command_hold_periods': periods,
                'can.command_disable_periods': 5 * periods, 'can.drive_heartbeat_timeout': SIM_STALL,
                # the bridge declares a drive lost after three of its heartbeat periods
-               'can.cia402.drive_heartbeat_period': SIM_STALL / 3, 'can.odrive.heartbeat_period': SIM_STALL / 3}
+               'can.cia402.drive_heartbeat_period': SIM_STALL / 3,
+               'can.odrive.heartbeat_period': SIM_STALL / 3}
         return sim if args.feedback_rate is None else {**sim, 'can.feedback_rate': args.feedback_rate}
 
     def _twin_overrides(self):
