@@ -266,3 +266,26 @@ def test_stokes_loop_integral_equals_the_area_integral_of_the_height_functions(m
     F = model.height_functions(pts)
     area = np.einsum('r,ra->a', 0.5 * radius * w * rad, F.sum(axis=1) * (2 * PI / ang.size))
     np.testing.assert_allclose(res.geometric[-1], -area, atol=1e-10)
+
+
+class _TwiceDifferentiable(SinusoidGait):
+    """phi1 = 0.5 |sin t|^3: its third derivative jumps, so the quadrature converges only algebraically."""
+
+    def __init__(self):
+        super().__init__([[0.0], [0.0]], [[0.0], [0.4]])
+        self.name = 'C2'
+
+    def evaluate(self, t):
+        r, rdot, rddot = super().evaluate(t)
+        s, c = np.sin(t), np.cos(t)
+        r[..., 0], rdot[..., 0] = 0.5 * np.abs(s) ** 3, 1.5 * np.abs(s) * s * c
+        rddot[..., 0] = 1.5 * np.abs(s) * (2 * c * c - s * s)
+        return r, rdot, rddot
+
+
+@pytest.mark.parametrize('tol', [1e-8, 1e-10])
+def test_the_error_estimate_holds_for_a_gait_that_is_only_twice_differentiable(tol):
+    model = VIS(**VIS_PARAMS[0])
+    res = simulate(model, _TwiceDifferentiable(), tol=tol)
+    pose, _ = integrate_ode(model, _TwiceDifferentiable())
+    assert np.max(np.abs(res.final_pose - pose)) < tol

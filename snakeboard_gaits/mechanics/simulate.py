@@ -90,21 +90,29 @@ def _nested(a, b, rdot, Sigma, beta, A, G, rho0, pose0, zeta0, geo0, dyn0):
                 dynamic=dynamic)
 
 
-def _segment(model, gait, a, b, n, state):
-    """One segment on n nodes, and an error estimate from the same samples on every other node.
+def _final(result):
+    return np.append(result['pose'][-1], result['rho'][-1])
 
-    Convergence is geometric, so the n-node error is about the square of the difference to the
-    (n+1)/2-node result (checked against an adaptive ODE reference in the tests).
+
+def _segment(model, gait, a, b, n, state):
+    """One segment on n nodes, with an error estimate from the same samples on every second and
+    every fourth node (no further model evaluation).
+
+    With d1 = |P_n - P_(n+1)/2| and d0 = |P_(n+1)/2 - P_(n+3)/4| on the final pose and rho, the error
+    of P_n is about d1 * (d1 / d0): the observed convergence factor per doubling applied once more.
+    That covers fast geometric convergence (analytic gaits) and the slow algebraic convergence of gaits
+    that are only a few times differentiable; the factor 2 is a margin for the latter.
     """
     t = quadrature.nodes(a, b, n)
     r, rdot, _ = gait.evaluate(t)
     pt = model.evaluate_fast(r)
-    fine = _nested(a, b, rdot, pt.Sigma, pt.beta, pt.A, pt.G, **state)
-    coarse = _nested(a, b, rdot[::2], pt.Sigma[::2], pt.beta[::2], pt.A[::2], pt.G[::2], **state)
-    difference = max(np.max(np.abs(fine['pose'][-1] - coarse['pose'][-1])),
-                     abs(fine['rho'][-1] - coarse['rho'][-1]))
-    return difference ** 2, dict(t=t, r=r, rdot=rdot, p=fine['rho'] / pt.h, margin=pt.margin,
-                                 **fine)
+    levels = [_nested(a, b, rdot[::k], pt.Sigma[::k], pt.beta[::k], pt.A[::k], pt.G[::k], **state)
+              for k in (1, 2, 4)]
+    d1 = np.max(np.abs(_final(levels[0]) - _final(levels[1])))
+    d0 = np.max(np.abs(_final(levels[1]) - _final(levels[2])))
+    error = 2.0 * d1 * min(1.0, d1 / d0) if d0 > 0.0 else d1
+    return error, dict(t=t, r=r, rdot=rdot, p=levels[0]['rho'] / pt.h, margin=pt.margin,
+                       **levels[0])
 
 
 def simulate(model, gait, cycles=1, t_end=None, tol=1e-10, rho0=0.0, pose0=(0.0, 0.0, 0.0), t0=0.0):
