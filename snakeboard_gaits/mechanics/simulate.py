@@ -95,24 +95,21 @@ def _final(result):
 
 
 def _segment(model, gait, a, b, n, state):
-    """One segment on n nodes, with an error estimate from the same samples on every second and
-    every fourth node (no further model evaluation).
+    """One segment on n nodes, and its error estimate: the difference of the final pose and rho to
+    the same quadrature on every other node (no further model evaluation).
 
-    With d1 = |P_n - P_(n+1)/2| and d0 = |P_(n+1)/2 - P_(n+3)/4| on the final pose and rho, the error
-    of P_n is about d1 * (d1 / d0): the observed convergence factor per doubling applied once more.
-    That covers fast geometric convergence (analytic gaits) and the slow algebraic convergence of gaits
-    that are only a few times differentiable; the factor 2 is a margin for the latter.
+    The n-node result is much closer to the truth than the (n+1)/2-node one both for analytic gaits
+    (geometric convergence) and for gaits that are only a few times differentiable (algebraic
+    convergence), so the difference bounds the error; extrapolating from it is not safe before the
+    convergence is regular (seen on a C2 gait).
     """
     t = quadrature.nodes(a, b, n)
     r, rdot, _ = gait.evaluate(t)
     pt = model.evaluate_fast(r)
-    levels = [_nested(a, b, rdot[::k], pt.Sigma[::k], pt.beta[::k], pt.A[::k], pt.G[::k], **state)
-              for k in (1, 2, 4)]
-    d1 = np.max(np.abs(_final(levels[0]) - _final(levels[1])))
-    d0 = np.max(np.abs(_final(levels[1]) - _final(levels[2])))
-    error = 2.0 * d1 * min(1.0, d1 / d0) if d0 > 0.0 else d1
-    return error, dict(t=t, r=r, rdot=rdot, p=levels[0]['rho'] / pt.h, margin=pt.margin,
-                       **levels[0])
+    fine, coarse = (_nested(a, b, rdot[::k], pt.Sigma[::k], pt.beta[::k], pt.A[::k], pt.G[::k],
+                            **state) for k in (1, 2))
+    error = np.max(np.abs(_final(fine) - _final(coarse)))
+    return error, dict(t=t, r=r, rdot=rdot, p=fine['rho'] / pt.h, margin=pt.margin, **fine)
 
 
 def simulate(model, gait, cycles=1, t_end=None, tol=1e-10, rho0=0.0, pose0=(0.0, 0.0, 0.0), t0=0.0):
