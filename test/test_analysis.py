@@ -1,8 +1,5 @@
-"""Offline analysis: the batch prediction against the mechanics' spectral simulation, alignment,
+"""Offline analysis: the estimator re-run offline against the spectral simulation, gaps, alignment,
 per-cycle displacements, joint tracking, and analyze_experiment on bags written from known motion."""
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -14,6 +11,7 @@ from snakeboard_gaits.analysis.prediction import predict
 from snakeboard_gaits.analysis.synthetic import write_experiment_bag
 from snakeboard_gaits.gaits.base import SinusoidGait
 from snakeboard_gaits.mechanics import simulate
+from snakeboard_gaits.tools import analyze_experiment
 
 ROBOT = {'system': 'vis', 'joint_names': ['front_joint', 'rear_joint'], 'm': 1.0, 'j': 0.04, 'R': 0.2,
          'H': 0.1, 'm0': 0.3, 'j0': 0.002}
@@ -110,12 +108,10 @@ def test_analysis_of_known_motion(tmp_path):
     assert np.allclose(result.tracking['rms'], 0.01) and np.allclose(result.tracking['max'], 0.01)
 
 
-def test_analyze_experiment_cli_writes_report_and_plots(tmp_path):
+def test_analyze_experiment_cli_writes_report_and_plots(tmp_path, capsys):
     bag, _ = synthetic_bag(tmp_path)
-    result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.analyze_experiment',
-                             str(bag), '--out', str(tmp_path / 'reports')],
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
+    assert analyze_experiment.main([str(bag), '--out', str(tmp_path / 'reports')]) == 0
+    stdout = capsys.readouterr().out
     out = tmp_path / 'reports' / 'synthetic'
     report = (out / 'report.md').read_text()
     cycle_rows = [line for line in report.splitlines() if line.startswith('| 1 ') or
@@ -123,16 +119,14 @@ def test_analyze_experiment_cli_writes_report_and_plots(tmp_path):
     assert len(cycle_rows) == 2
     for name in ('trajectory.png', 'joint_tracking.png', 'momentum_phases.png'):
         assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    assert '2 cycles' in result.stdout
+    assert '2 cycles' in stdout
 
 
-def test_analyze_experiment_refuses_bags_it_cannot_use(tmp_path):
+def test_analyze_experiment_refuses_bags_it_cannot_use(tmp_path, capsys):
     empty = write_experiment_bag(tmp_path / 'empty', (np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2))))
-    result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.analyze_experiment',
-                             str(empty), str(tmp_path / 'missing')],
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 1
-    assert 'fewer than two /joint_states' in result.stderr and 'no bag at' in result.stderr
+    assert analyze_experiment.main([str(empty), str(tmp_path / 'missing')]) == 1
+    stderr = capsys.readouterr().err
+    assert 'fewer than two /joint_states' in stderr and 'no bag at' in stderr
 
 
 def test_pose_series_interpolates_linearly():

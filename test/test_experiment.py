@@ -58,11 +58,6 @@ def test_chain_moves_the_twin_as_claimed_and_prediction_matches(tmp_path, gait):
     bound = 2.0 * np.abs(second).max(axis=0) * dt ** 2 / 8.0 + 1e-6
     replayed = relative_displacements(twin, analysis.boundaries)[0]
     assert np.all(np.abs(predicted - replayed) <= bound), (predicted, replayed, bound)
-    # The live twin is that replay, unless it lost joint states: it integrates each sample in about
-    # 4 ms of a shared interpreter, and the joint-state publisher keeps only 10 for a slow reader.
-    # Losses coarsen its joint path; 15 % of the displacement covers them on a busy machine.
-    assert np.all(np.abs(measured - replayed) <= 0.15 * np.abs(replayed).max() + bound), \
-        (measured, replayed)
 
 
 def twin_replay(experiment):

@@ -13,6 +13,7 @@ from snakeboard_gaits.analysis.synthetic import write_experiment_bag
 from snakeboard_gaits.drives.units import Transmission
 from snakeboard_gaits.gaits.base import SinusoidGait
 from snakeboard_gaits.plant.full_dynamics import make_plant
+from snakeboard_gaits.tools import identify_model
 
 PLANTED = {'m': 1.0, 'j': 0.03, 'R': 0.2, 'H': 0.1, 'm0': 0.6, 'j0': 0.004}
 OFFSETS = np.array([0.03, -0.02])          # rad: true joint angle = recorded + offset
@@ -107,7 +108,7 @@ def test_zero_offset_correction_agrees_with_the_transmission():
         assert new.to_joint(motor) == pytest.approx(old.to_joint(motor) + 0.05)
 
 
-def test_bad_input_is_refused_and_nothing_overwritten(tmp_path, twin_runs):
+def test_bad_input_is_refused_and_nothing_overwritten(tmp_path, twin_runs, capsys):
     t, r, rdot, _ = twin_runs[0]
     bag = write_experiment_bag(tmp_path / 'no_mocap', (t, r, rdot))
     keep = tmp_path / 'keep.yaml'
@@ -116,7 +117,6 @@ def test_bad_input_is_refused_and_nothing_overwritten(tmp_path, twin_runs):
     robot.write_text(ROBOT_YAML)
     for extra, message in (([], 'exists'), (['--force'], 'no robot configuration'),
                            (['--force', '--robot', str(robot)], 'without measured poses')):
-        result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.identify_model', str(bag),
-                                 '-o', str(keep), *extra], capture_output=True, text=True, timeout=120)
-        assert result.returncode == 1 and message in result.stderr
+        assert identify_model.main([str(bag), '-o', str(keep), *extra]) == 1
+        assert message in capsys.readouterr().err
     assert keep.read_text() == 'precious'
