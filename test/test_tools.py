@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from snakeboard_gaits.gaits import ExpressionGait, get_gait
+from snakeboard_gaits.config import load_parameters
+from snakeboard_gaits.gaits import ExpressionGait, get_gait, get_spec
 from snakeboard_gaits.mechanics import make_model, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,6 +53,17 @@ def test_simulate_gait_json_equals_the_library(layout):
     np.testing.assert_allclose(np.add(out['geometric'], out['dynamic']), out['zeta'], atol=1e-12)
     assert abs(out['rho'] - res.rho[-1]) < 1e-12
     assert out['x'] > 0.2 and abs(out['y']) < 1e-9        # KD_VS_1 moves in +x, exactly
+
+
+def test_stated_parameters_and_the_gait_system_are_used():
+    out = json.loads(run('simulate_gait', '--gait', 'KD_OS_2', '--stated-params', '--json').stdout)
+    spec = get_spec('KD_OS_2')
+    assert out['system'] == 'os' and out['params'] == {k: float(v) for k, v in spec.params.items()}
+    res = simulate(make_model('os', **spec.params), get_gait('KD_OS_2'))
+    np.testing.assert_allclose([out['x'], out['y'], out['theta']], res.final_pose, atol=1e-12)
+    assert out['y'] > 0.05                              # Ostrowski's gait: +y
+    robot = json.loads(run('simulate_gait', '--gait', 'KD_OS_2', '--json').stdout)
+    assert robot['system'] == 'os' and robot['params']['H'] == load_parameters()['H']
 
 
 def test_simulate_gait_expressions_cycles_and_os():

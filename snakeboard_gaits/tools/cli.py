@@ -3,7 +3,7 @@ import argparse
 import sys
 
 from ..config import load_parameters, model_from_parameters
-from ..gaits import ExpressionGait, get_gait
+from ..gaits import ExpressionGait, get_gait, get_spec
 from ..mechanics import PARAMETERS
 
 
@@ -17,6 +17,9 @@ def add_model_arguments(parser):
                              + ', '.join(PARAMETERS['os']) + '); unnamed ones come from --config')
     parser.add_argument('--config', help='robot.yaml to take the parameters from (default: the '
                                          "package's config/robot.yaml)")
+    parser.add_argument('--stated-params', action='store_true',
+                        help='with --gait: start from the parameters the gait is stated for (the '
+                             "paper's m = R = H = 1, ...) instead of robot.yaml")
 
 
 def add_gait_arguments(parser, required=True):
@@ -41,9 +44,17 @@ def _parameter(text):
 
 
 def model_from_arguments(args):
-    """The model named by --system/--param/--config."""
-    params = load_parameters(args.config)
-    return model_from_parameters(params, system=args.system, **dict(map(_parameter, args.param)))
+    """The model named by --system/--param/--config/--stated-params. Without --system a named gait
+    runs on its own system (an OS gait on the OS)."""
+    spec = get_spec(args.gait) if getattr(args, 'gait', None) else None
+    system = args.system or (spec.system if spec else None)
+    if args.stated_params:
+        if spec is None:
+            raise ValueError('--stated-params needs --gait')
+        params = {'system': spec.system, **spec.params}
+    else:
+        params = load_parameters(args.config)
+    return model_from_parameters(params, system=system, **dict(map(_parameter, args.param)))
 
 
 def gait_from_arguments(args):
