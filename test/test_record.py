@@ -194,3 +194,26 @@ def test_writer_rejects_unknown_and_closed_topics(tmp_path):
     with pytest.raises(ValueError, match='closed'):
         writer.write('/joint_states', 1, b'\x00\x01\x00\x00')
     assert read_bag(tmp_path / 'bag') == {'/joint_states': []}
+
+
+def test_recover_cli_copies_every_flushed_message(tmp_path, capsys):
+    from snakeboard_gaits.analysis.synthetic import joint_state_cdr
+    from snakeboard_gaits.tools import record_experiment
+    bag = tmp_path / 'bag'
+    writer = BagWriter(bag, flush_period=1e-3)
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+    for index in range(25):
+        writer.write('/joint_states', 10**9 + index, joint_state_cdr(10**9 + index, ['a', 'b'], [index, 0.0]))
+    writer.flush()
+    # What a killed recorder leaves: the flushed chunks, no summary, no metadata.yaml.
+    crashed = tmp_path / 'crashed'
+    crashed.mkdir()
+    (crashed / 'crashed.mcap').write_bytes((bag / 'bag.mcap').read_bytes())
+    writer.close()
+    assert record_experiment.main(['--recover', str(crashed)]) == 0
+    assert 'recovered 25 messages' in capsys.readouterr().out
+    messages = read_bag(tmp_path / 'crashed_recovered')['/joint_states']
+    assert [m.msg.position[0] for m in messages] == list(range(25))
+    assert [m.timestamp for m in messages] == [10**9 + i for i in range(25)]
+    assert record_experiment.main(['--recover', str(tmp_path / 'nothing')]) == 1
+    assert 'no .mcap file' in capsys.readouterr().err
