@@ -34,7 +34,7 @@ def main():
     os_model = make_model('os', M=1, H=1, Jr=0.1, Jw=0.01)
     r1 = np.array([0.3, -0.2])
     print('model evaluation at one point (A, Gamma, Sigma, ...):')
-    print(f'  VIS closed form, scalar floats      {median_time(lambda: vis.closed_form_scalar(0.3, -0.2), number=2000) * 1e6:8.2f} us')
+    print(f'  VIS closed form, scalar, compiled   {median_time(lambda: vis.closed_form_scalar(0.3, -0.2), number=2000) * 1e6:8.2f} us')
     print(f'  VIS closed form, compiled, 1 point  {median_time(lambda: vis.evaluate_fast(r1), number=500) * 1e6:8.2f} us')
     print(f'  VIS general reduction (numpy)       {median_time(lambda: vis.evaluate(r1), number=100) * 1e6:8.2f} us')
     print(f'  OS closed form                      {median_time(lambda: os_model.evaluate_fast(r1), number=500) * 1e6:8.2f} us')

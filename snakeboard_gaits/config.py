@@ -8,8 +8,6 @@ from pathlib import Path
 
 import yaml
 
-from .mechanics import PARAMETERS, make_model
-
 PACKAGE = 'snakeboard_gaits'
 
 
@@ -58,6 +56,9 @@ def load_parameters(path=None):
 def model_from_parameters(params, system=None, **overrides):
     """The mechanics model a robot.yaml describes (``system`` and that system's parameters), with
     ``system`` and any parameter overridden."""
+    # Imported here: the CAN bridge and motor_sim read robot.yaml without paying for the mechanics
+    # (numba kernels, seconds at start-up).
+    from .mechanics import PARAMETERS, make_model
     system = params.get('system', 'vis') if system is None else system
     if system not in PARAMETERS:
         raise ValueError(f'unknown system {system!r}; known: {sorted(PARAMETERS)}')

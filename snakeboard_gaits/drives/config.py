@@ -2,13 +2,13 @@
 
 config/robot.yaml holds them under ``/**: ros__parameters:``; nested keys become dotted names
 (``can.control_rate``), the names a ROS node declares. :data:`DEFAULTS` lists every name with its
-default and type; :func:`load_parameters` reads the YAML file for tools that are not ROS nodes.
+default and type; :func:`load_parameters` (the package's, from snakeboard_gaits.config) reads the
+YAML file for tools that are not ROS nodes.
 """
 import math
 from dataclasses import dataclass
 
-import yaml
-
+from snakeboard_gaits.config import load_parameters  # noqa: F401  (re-exported for tools and tests)
 from snakeboard_gaits.drives.units import Transmission
 
 PROTOCOLS = ('cia402', 'odrive')
@@ -59,28 +59,6 @@ DRIVE_HEARTBEAT = {'cia402': 'can.cia402.drive_heartbeat_period', 'odrive': 'can
 # Order of can.odrive.endpoint_ids (an id of 0 means: not written over CAN, set with odrivetool).
 ODRIVE_ENDPOINT_NAMES = ('watchdog_timeout', 'enable_watchdog', 'heartbeat_msg_rate_ms',
                          'encoder_msg_rate_ms', 'iq_msg_rate_ms')
-
-
-def flatten(tree, prefix=''):
-    """Nested dict -> {dotted.name: value}, the way ROS turns a parameter file into parameters."""
-    flat = {}
-    for key, value in tree.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, dict):
-            flat.update(flatten(value, name + '.'))
-        else:
-            flat[name] = value
-    return flat
-
-
-def load_parameters(path):
-    """Read the ``/**: ros__parameters`` block of a ROS parameter file as flat parameters."""
-    with open(path, encoding='utf-8') as stream:
-        document = yaml.safe_load(stream) or {}
-    block = document.get('/**', {}).get('ros__parameters')
-    if block is None:
-        raise ValueError(f'{path}: no "/**: ros__parameters:" block')
-    return flatten(block)
 
 
 def _positive(name, value):

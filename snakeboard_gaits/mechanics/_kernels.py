@@ -35,6 +35,14 @@ def vis_points(phi, params):
 
 
 @njit(error_model='numpy', cache=True)
+def vis_point(phi1, phi2, m, j, R, H, m0, j0):
+    """The closed forms at one point as a tuple: A (6, row-major), G (3), Sigma11, Sigma12, Sigma22,
+    h, beta (2)."""
+    return _point(math.sin(phi1), math.cos(phi1), math.sin(phi2), math.cos(phi2), m, j, R, H, m0, j0,
+                  math.sqrt)
+
+
+@njit(error_model='numpy', cache=True)
 def vis_heights(phi, params):
     """Height functions at each row of ``phi`` (N, 2): an (N, 3) array."""
     out = np.empty((phi.shape[0], 3))

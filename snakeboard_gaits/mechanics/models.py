@@ -4,11 +4,10 @@ Conventions (shared/paper/NOTES.md): body frame at the middle of the centre link
 (+H, 0) and (-H, 0); distal end of link 1 at (H + R cos phi1, R sin phi1), of link 2 at
 (-H - R cos phi2, -R sin phi2); link i's heading theta + phi_i.
 """
-import math
 
 import numpy as np
 
-from . import _kernels, _vis_closed_form
+from . import _kernels
 from .reduction import SINGULAR_MARGIN, MixedSystem, ModelPoint
 
 _SIGMA_COLUMNS = [9, 10, 10, 11]     # kernel columns of Sigma11, Sigma12, Sigma21, Sigma22
@@ -102,10 +101,9 @@ class VIS(MixedSystem):
         return self.closed_form(r, strict=strict)
 
     def closed_form_scalar(self, phi1, phi2):
-        """The closed forms at one point with floats only: (A row-major 6-tuple, G 3-tuple, Sigma11,
-        Sigma12, Sigma22, h, beta 2-tuple). No singularity check: see :meth:`check_regular`."""
-        v = _vis_closed_form.point(math.sin(phi1), math.cos(phi1), math.sin(phi2), math.cos(phi2),
-                                   *self._params_tuple, math.sqrt)
+        """The closed forms at one point, compiled, floats in and out: (A row-major 6-tuple, G 3-tuple,
+        Sigma11, Sigma12, Sigma22, h, beta 2-tuple). No singularity check: see :meth:`check_regular`."""
+        v = _kernels.vis_point(float(phi1), float(phi2), *self._params_tuple)
         return v[:6], v[6:9], v[9], v[10], v[11], v[12], v[13:15]
 
     def height_fast(self, r):

@@ -8,19 +8,17 @@ import signal
 import sys
 import threading
 import time
-from pathlib import Path
 
 import can
 
-from snakeboard_gaits.drives.config import BridgeConfig, load_parameters
+from snakeboard_gaits.config import config_path, load_parameters
+from snakeboard_gaits.drives.config import BridgeConfig
 from snakeboard_gaits.drives.sim import FAULTS, SimControllers, SimRunner
 
 
 def default_config():
-    """config/robot.yaml of the source tree, else of the installed share directory."""
-    candidates = [Path(__file__).resolve().parents[2] / 'config' / 'robot.yaml',
-                  Path(sys.prefix) / 'share' / 'snakeboard_gaits' / 'config' / 'robot.yaml']
-    return next((str(p) for p in candidates if p.exists()), str(candidates[0]))
+    """The package's config/robot.yaml, as text (an argparse default)."""
+    return str(config_path())
 
 
 def parse_value(text):
