@@ -71,7 +71,7 @@ def percentiles(values):
 
 def lockstep_load(protocol, rate):
     """Exact frames/s and % of the bit rate of one second of gait following, simulated."""
-    rig = Lockstep({'can.protocol': protocol, 'can.control_rate': float(rate)})
+    rig = Lockstep({'protocol': protocol, 'can.control_rate': float(rate)})
     try:
         rig.configure()
         rig.activate(max_periods=int(rate))
@@ -147,12 +147,15 @@ def measure(protocol, rate, seconds, url, workdir):
     """Run one protocol at one rate; returns the printed report lines."""
     params = load_parameters(REPO / 'config' / 'robot.yaml')
     document = yaml.safe_load((REPO / 'config' / 'robot.yaml').read_text())
-    section = document['/**']['ros__parameters']['can']
-    section.update({'protocol': protocol, 'interface': 'remote', 'channel': url, 'control_rate': float(rate),
-                    'drive_heartbeat_timeout': 0.2, 'feedback_timeout_periods': int(0.2 * rate)})
+    block = document['/**']['ros__parameters']
+    bus = {'protocol': protocol, 'can_interface': 'remote', 'can_channel': url}
+    block.update(bus)
+    section = block['can']
+    section.update({'control_rate': float(rate), 'drive_heartbeat_timeout': 0.2,
+                    'feedback_timeout_periods': int(0.2 * rate)})
     path = Path(workdir) / f'{protocol}-{rate}.yaml'
     path.write_text(yaml.safe_dump(document))
-    params.update({f'can.{k}': v for k, v in section.items() if not isinstance(v, dict)})
+    params.update({**bus, **{f'can.{k}': v for k, v in section.items() if not isinstance(v, dict)}})
     config = BridgeConfig.from_parameters(params)
     logs = tempfile.TemporaryFile()
     sim = subprocess.Popen([str(BIN / 'motor_sim'), '--config', str(path), '--status-period', '0'],

@@ -48,14 +48,15 @@
         angle_noise: 0.002   # standard deviation on theta [rad]
         seed: 0              # noise generator seed (same seed, same noise)
 
-    # CAN bridge (can_bridge_node) and simulated controllers (motor_sim). Rates in Hz, times in s.
-    # Timeouts counted in control periods: at 200 Hz, 10 periods = 50 ms.
+    # CAN bridge (can_bridge_node) and simulated controllers (motor_sim). The protocol and the bus are
+    # flat parameters (e.g. `--ros-args -p can_interface:=remote`); the rest is in `can:`.
+    protocol: cia402            # cia402 (CANopen CiA 402, cyclic synchronous position) or odrive (CANSimple)
+    can_interface: virtual      # any python-can interface: socketcan (can0 on the robot), remote, virtual
+    can_channel: snakeboard     # can0 / vcan0 / ws://127.0.0.1:54701/ (python-can-remote) / a virtual name
+    can_bitrate: 1000000        # [bit/s]; also the base of the bus-load percentage
+    can_node_ids: [1, 2]        # front_joint, rear_joint controllers
+    # Rates in Hz, times in s. Timeouts counted in control periods: at 200 Hz, 10 periods = 50 ms.
     can:
-      protocol: cia402          # cia402 (CANopen CiA 402, cyclic synchronous position) or odrive (CANSimple)
-      interface: virtual        # any python-can interface: socketcan (can0 on the robot), remote, virtual
-      channel: snakeboard       # can0 / vcan0 / ws://127.0.0.1:54701/ (python-can-remote) / a virtual name
-      bitrate: 1000000          # [bit/s]; also the base of the bus-load percentage
-      node_ids: [1, 2]          # front_joint, rear_joint controllers
       control_rate: 200.0       # setpoint frames (+ SYNC) per second
       feedback_rate: 100.0      # joint_states messages per second
       command_hold_periods: 10      # no fresh setpoint for this long -> hold (decelerate and stop)

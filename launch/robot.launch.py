@@ -41,7 +41,7 @@ def generate_launch_description():
              parameters=[robot, os.path.join(config, 'gait_generator.yaml'),
                          {'gait': LaunchConfiguration('gait'), 'autostart': sim}]),
         Node(package=PACKAGE, executable='can_bridge_node', name='can_bridge',
-             parameters=[robot, {'can.interface': interface, 'can.channel': channel, 'can.bitrate': bitrate,
+             parameters=[robot, {'can_interface': interface, 'can_channel': channel, 'can_bitrate': bitrate,
                                  'autostart': sim}]),
         Node(package=PACKAGE, executable='estimator', name='estimator',
              parameters=[robot, os.path.join(config, 'estimator.yaml')]),

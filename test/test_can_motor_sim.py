@@ -22,7 +22,7 @@ def test_fault_specifications_parse_or_explain():
 
 
 def test_stdin_commands_inject_and_report_errors(capsys):
-    config = BridgeConfig.from_parameters({'can.protocol': 'odrive', 'can.channel': 'motor-sim-cli'})
+    config = BridgeConfig.from_parameters({'protocol': 'odrive', 'can_channel': 'motor-sim-cli'})
     bus = can.Bus(interface='virtual', channel='motor-sim-cli')
     try:
         sims = SimControllers(config, bus)

@@ -8,8 +8,10 @@ import math
 
 import can
 import pytest
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from lifecycle_msgs.msg import State as LifecycleState
+from rclpy.context import Context
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -30,7 +32,7 @@ MARGINS = {'can.drive_heartbeat_timeout': 0.5, 'can.feedback_timeout_periods': 6
 
 
 def bridge_parameters(channel, protocol):
-    values = {'can.channel': channel, 'can.protocol': protocol, 'can.interface': 'virtual', **MARGINS}
+    values = {'can_channel': channel, 'protocol': protocol, 'can_interface': 'virtual', **MARGINS}
     return [Parameter(name, value=value) for name, value in values.items()]
 
 
@@ -40,7 +42,7 @@ def simulated(request):
     protocol = getattr(request, 'param', 'cia402')
     channel = f'node-test-{next(_channels)}'
     params = load_parameters(ROBOT_YAML)
-    params.update({'can.protocol': protocol, 'can.interface': 'virtual', 'can.channel': channel, **MARGINS})
+    params.update({'protocol': protocol, 'can_interface': 'virtual', 'can_channel': channel, **MARGINS})
     bus = can.Bus(interface='virtual', channel=channel)
     sims = SimControllers(BridgeConfig.from_parameters(params), bus)
     runner = SimRunner(sims)
@@ -157,7 +159,26 @@ def test_configure_fails_and_names_the_missing_controller(harness):  # noqa: F81
 
 
 def test_bad_parameters_refuse_configure(harness):  # noqa: F811
-    params = [Parameter('can.protocol', value='ethercat'), Parameter('can.interface', value='virtual')]
+    params = [Parameter('protocol', value='ethercat'), Parameter('can_interface', value='virtual')]
     node = harness.add(CanBridgeNode(context=harness.context, parameter_overrides=params))
     assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
     assert node.core is None
+
+
+def test_bus_parameters_come_from_robot_yaml_and_the_command_line():
+    """The issue's flat names: robot.yaml sets them for every node, ``-p name:=value`` overrides."""
+    context = Context()
+    rclpy.init(context=context, args=['--ros-args', '--params-file', str(ROBOT_YAML), '-p', 'protocol:=odrive',
+                                      '-p', 'can_interface:=remote', '-p', 'can_channel:=ws://127.0.0.1:1/'])
+    try:
+        node = CanBridgeNode(context=context)
+        values = {name: node.get_parameter(name).value
+                  for name in ('protocol', 'can_interface', 'can_channel', 'can_bitrate', 'can_node_ids',
+                               'can.control_rate', 'autostart')}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    from_file = load_parameters(ROBOT_YAML)
+    assert values == {'protocol': 'odrive', 'can_interface': 'remote', 'can_channel': 'ws://127.0.0.1:1/',
+                      'can_bitrate': from_file['can_bitrate'], 'can_node_ids': list(from_file['can_node_ids']),
+                      'can.control_rate': from_file['can.control_rate'], 'autostart': False}

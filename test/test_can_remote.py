@@ -58,9 +58,10 @@ def remote_server():
 
 def config_file(tmp_path, protocol, interface, channel):
     document = yaml.safe_load(ROBOT_YAML.read_text())
-    can_section = document['/**']['ros__parameters']['can']
-    can_section.update({'protocol': protocol, 'interface': interface, 'channel': channel,
-                        'drive_heartbeat_timeout': DRIVE_TIMEOUT, 'feedback_timeout_periods': 40})
+    block = document['/**']['ros__parameters']
+    block.update({'protocol': protocol, 'can_interface': interface, 'can_channel': channel})
+    can_section = block['can']
+    can_section.update({'drive_heartbeat_timeout': DRIVE_TIMEOUT, 'feedback_timeout_periods': 40})
     can_section['cia402']['sdo_timeout'] = 2.0
     path = tmp_path / 'robot.yaml'
     path.write_text(yaml.safe_dump(document))

@@ -56,7 +56,7 @@ def test_trace_is_candump_format_and_names_every_frame(recorded):
 def test_replay_reproduces_the_bridge_output(recorded):
     now = [0.0]
     channel = f'trace-replay-{next(_channels)}'
-    config = BridgeConfig.from_parameters({'can.interface': 'virtual', 'can.channel': channel})
+    config = BridgeConfig.from_parameters({'can_interface': 'virtual', 'can_channel': channel})
     core = BridgeCore(config, clock=lambda: now[0])
     spy = can.Bus(interface='virtual', channel=channel)
     core.open()

@@ -23,7 +23,7 @@ JOINTS = ['front_joint', 'rear_joint']
 
 @pytest.fixture(params=PROTOCOLS)
 def rig(request):
-    r = Lockstep({'can.protocol': request.param})
+    r = Lockstep({'protocol': request.param})
     r.configure()
     r.activate()
     yield r
@@ -341,7 +341,7 @@ def test_corrupt_and_delayed_frames_end_in_a_stale_fault():
         assert snaps[-1].state is State.FAULT and 'front_joint' in snaps[-1].reason
     finally:
         r.close()
-    r = Lockstep({'can.protocol': 'odrive'})
+    r = Lockstep({'protocol': 'odrive'})
     r.configure()
     r.activate()
     try:
@@ -354,7 +354,7 @@ def test_corrupt_and_delayed_frames_end_in_a_stale_fault():
 
 @pytest.mark.parametrize('protocol, fault', [('cia402', 'sdo_silent'), ('odrive', 'silent'), ('cia402', 'silent')])
 def test_configure_names_the_silent_controller(protocol, fault):
-    r = Lockstep({'can.protocol': protocol, 'can.answer_timeout': 0.2, 'can.cia402.sdo_timeout': 0.05})
+    r = Lockstep({'protocol': protocol, 'can.answer_timeout': 0.2, 'can.cia402.sdo_timeout': 0.05})
     r.sims.inject(fault, 'rear_joint')
     try:
         with pytest.raises(DriveNotAnswering, match='rear_joint'):
@@ -379,7 +379,7 @@ def test_cia402_configuration_lands_in_the_drives_object_dictionary():
 
 def test_odrive_endpoints_are_written_when_configured():
     ids = [101, 102, 103, 104, 105]
-    r = Lockstep({'can.protocol': 'odrive', 'can.odrive.endpoint_ids': ids, 'can.drive_heartbeat_timeout': 0.25})
+    r = Lockstep({'protocol': 'odrive', 'can.odrive.endpoint_ids': ids, 'can.drive_heartbeat_timeout': 0.25})
     for sim in r.sims.controllers:
         sim.config['watchdog_timeout'] = 5.0
     r.configure()
@@ -412,9 +412,9 @@ def test_zero_makes_the_current_position_joint_zero():
 
 
 def test_config_errors_name_the_parameter():
-    with pytest.raises(ValueError, match='can.protocol'):
-        BridgeConfig.from_parameters({'can.protocol': 'ethercat'})
-    with pytest.raises(ValueError, match='can.node_ids'):
-        BridgeConfig.from_parameters({'can.node_ids': [1, 1]})
+    with pytest.raises(ValueError, match='protocol'):
+        BridgeConfig.from_parameters({'protocol': 'ethercat'})
+    with pytest.raises(ValueError, match='can_node_ids'):
+        BridgeConfig.from_parameters({'can_node_ids': [1, 1]})
     with pytest.raises(ValueError, match='can.control_rate'):
         BridgeConfig.from_parameters({'can.control_rate': 0})

@@ -18,11 +18,11 @@ DEFAULTS = {
     'limits.position': 2.4,
     'limits.velocity': 4.0,
     'limits.acceleration': 40.0,
-    'can.protocol': 'cia402',
-    'can.interface': 'virtual',
-    'can.channel': 'snakeboard',
-    'can.bitrate': 1000000,
-    'can.node_ids': [1, 2],
+    'protocol': 'cia402',
+    'can_interface': 'virtual',
+    'can_channel': 'snakeboard',
+    'can_bitrate': 1000000,
+    'can_node_ids': [1, 2],
     'can.control_rate': 200.0,
     'can.feedback_rate': 100.0,
     'can.command_hold_periods': 10,
@@ -104,15 +104,15 @@ class BridgeConfig:
         p = {**DEFAULTS, **params}
         joints = tuple(p['joint_names'])
         n = len(joints)
-        if p['can.protocol'] not in PROTOCOLS:
-            raise ValueError(f'parameter can.protocol must be one of {PROTOCOLS}, got {p["can.protocol"]!r}')
-        for name in ('can.node_ids', 'transmission.belt_ratio', 'transmission.encoder_counts_per_rev',
+        if p['protocol'] not in PROTOCOLS:
+            raise ValueError(f'parameter protocol must be one of {PROTOCOLS}, got {p["protocol"]!r}')
+        for name in ('can_node_ids', 'transmission.belt_ratio', 'transmission.encoder_counts_per_rev',
                      'transmission.direction', 'transmission.zero_offset_rev',
                      'transmission.torque_constant'):
             if len(p[name]) != n:
                 raise ValueError(f'parameter {name} needs one value per joint {joints}, got {p[name]!r}')
-        if len(set(p['can.node_ids'])) != n:
-            raise ValueError(f'parameter can.node_ids must be distinct, got {p["can.node_ids"]!r}')
+        if len(set(p['can_node_ids'])) != n:
+            raise ValueError(f'parameter can_node_ids must be distinct, got {p["can_node_ids"]!r}')
         for name in ('can.control_rate', 'can.feedback_rate', 'can.answer_timeout', 'can.enable_timeout',
                      'can.reopen_interval', 'can.heartbeat_period', 'can.drive_heartbeat_timeout',
                      'limits.position', 'limits.velocity', 'limits.acceleration',
@@ -123,7 +123,7 @@ class BridgeConfig:
         if p['can.command_disable_periods'] <= p['can.command_hold_periods']:
             raise ValueError('parameter can.command_disable_periods must exceed can.command_hold_periods')
         period = 1.0 / p['can.control_rate']
-        odrive = p['can.protocol'] == 'odrive'
+        odrive = p['protocol'] == 'odrive'
         transmissions = tuple(
             Transmission(belt_ratio=float(p['transmission.belt_ratio'][i]),
                          units_per_rev=1.0 if odrive else float(p['transmission.encoder_counts_per_rev'][i]),
@@ -131,16 +131,16 @@ class BridgeConfig:
                          zero_offset_rev=float(p['transmission.zero_offset_rev'][i]),
                          torque_constant=float(p['transmission.torque_constant'][i]))
             for i in range(n))
-        bus = {'interface': p['can.interface'], 'channel': p['can.channel']}
-        if p['can.bitrate']:
-            bus['bitrate'] = int(p['can.bitrate'])
-        return cls(joints=joints, protocol=p['can.protocol'], bus=bus,
-                   node_ids=tuple(int(i) for i in p['can.node_ids']), control_period=period,
+        bus = {'interface': p['can_interface'], 'channel': p['can_channel']}
+        if p['can_bitrate']:
+            bus['bitrate'] = int(p['can_bitrate'])
+        return cls(joints=joints, protocol=p['protocol'], bus=bus,
+                   node_ids=tuple(int(i) for i in p['can_node_ids']), control_period=period,
                    feedback_period=1.0 / p['can.feedback_rate'],
                    hold_after=p['can.command_hold_periods'] * period,
                    disable_after=p['can.command_disable_periods'] * period,
                    feedback_timeout=p['can.feedback_timeout_periods'] * period,
-                   heartbeat_loss=HEARTBEATS_LOST * p[DRIVE_HEARTBEAT[p['can.protocol']]],
+                   heartbeat_loss=HEARTBEATS_LOST * p[DRIVE_HEARTBEAT[p['protocol']]],
                    answer_timeout=float(p['can.answer_timeout']),
                    enable_timeout=float(p['can.enable_timeout']),
                    reopen_interval=float(p['can.reopen_interval']),
@@ -154,7 +154,7 @@ class BridgeConfig:
 def _drive_settings(p, period):
     """The protocol objects' settings dict (see Cia402Drive and ODriveDrive)."""
     consumer_ms = int(round(p['can.drive_heartbeat_timeout'] * 1000))
-    if p['can.protocol'] == 'cia402':
+    if p['protocol'] == 'cia402':
         return {'master_id': int(p['can.cia402.master_id']), 'heartbeat_consumer_ms': consumer_ms,
                 'heartbeat_producer_ms': int(round(p['can.cia402.drive_heartbeat_period'] * 1000)),
                 'control_period': period, 'sdo_timeout': float(p['can.cia402.sdo_timeout']),

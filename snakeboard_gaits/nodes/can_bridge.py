@@ -3,7 +3,7 @@
 A thin shell over :class:`snakeboard_gaits.drives.bridge_core.BridgeCore`, whose real-time loop runs
 in its own thread (:class:`BridgeRunner`); ROS callbacks only hand values over.
 
-- configure: open the bus (``can.interface``, ``can.channel``, ``can.bitrate``) and check that both
+- configure: open the bus (``can_interface``, ``can_channel``, ``can_bitrate``) and check that both
   controllers answer within ``can.answer_timeout`` (CiA 402: SDO configuration); otherwise stay
   unconfigured and log which one is missing. This transition waits (bounded) for the answers;
   nothing else does: the control loop has its own thread.

@@ -49,11 +49,11 @@ def build_parser():
                                      epilog=f'fault kinds:\n{faults}',
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--config', default=default_config(), help='robot.yaml (default: %(default)s)')
-    parser.add_argument('--protocol', choices=('cia402', 'odrive'), help='override can.protocol')
-    parser.add_argument('--interface', help='python-can interface (override can.interface)')
-    parser.add_argument('--channel', help='python-can channel (override can.channel)')
-    parser.add_argument('--bitrate', type=int, help='bit rate [bit/s] (override can.bitrate)')
-    parser.add_argument('--node-ids', type=int, nargs=2, metavar=('FRONT', 'REAR'), help='override can.node_ids')
+    parser.add_argument('--protocol', choices=('cia402', 'odrive'), help='override protocol')
+    parser.add_argument('--interface', help='python-can interface (override can_interface)')
+    parser.add_argument('--channel', help='python-can channel (override can_channel)')
+    parser.add_argument('--bitrate', type=int, help='bit rate [bit/s] (override can_bitrate)')
+    parser.add_argument('--node-ids', type=int, nargs=2, metavar=('FRONT', 'REAR'), help='override can_node_ids')
     parser.add_argument('--fault', type=parse_fault, action='append', default=[],
                         metavar='KIND:JOINT:AT[:VALUE]', help='schedule a fault (repeatable)')
     parser.add_argument('--commands', action='store_true', help='read fault commands from stdin')
@@ -96,9 +96,9 @@ def main(args=None):
     options = build_parser().parse_args(args)
     try:
         params = load_parameters(options.config)
-        for name, value in (('can.protocol', options.protocol), ('can.interface', options.interface),
-                            ('can.channel', options.channel), ('can.bitrate', options.bitrate),
-                            ('can.node_ids', options.node_ids)):
+        for name, value in (('protocol', options.protocol), ('can_interface', options.interface),
+                            ('can_channel', options.channel), ('can_bitrate', options.bitrate),
+                            ('can_node_ids', options.node_ids)):
             if value is not None:
                 params[name] = value
         config = BridgeConfig.from_parameters(params)

@@ -193,15 +193,15 @@ class ExperimentRun:
     def _bus_parameters(self):
         args = self.args
         if args.real_robot:
-            chosen = {'can.interface': args.can_interface, 'can.channel': args.can_channel,
-                      'can.bitrate': args.can_bitrate, 'can.feedback_rate': args.feedback_rate}
+            chosen = {'can_interface': args.can_interface, 'can_channel': args.can_channel,
+                      'can_bitrate': args.can_bitrate, 'can.feedback_rate': args.feedback_rate}
             return {name: value for name, value in chosen.items() if value is not None}
         # A channel of this run's own: python-can's virtual bus connects only this process's threads.
         # The simulated controllers share this interpreter with every node, so a busy moment delays
         # their feedback by tens of milliseconds: the simulation allows SIM_STALL before it holds or
         # faults (the robot keeps robot.yaml's tighter values).
         periods = int(round(SIM_STALL * float(self.robot.get('can', {}).get('control_rate', 200.0))))
-        sim = {'can.interface': 'virtual', 'can.channel': f'run_experiment_{id(self)}',
+        sim = {'can_interface': 'virtual', 'can_channel': f'run_experiment_{id(self)}',
                'can.feedback_timeout_periods': periods, 'can.command_hold_periods': periods,
                'can.command_disable_periods': 5 * periods, 'can.drive_heartbeat_timeout': SIM_STALL,
                # the bridge declares a drive lost after three of its heartbeat periods
@@ -231,7 +231,7 @@ class ExperimentRun:
     def _start_simulated_controllers(self):
         params = {**load_parameters(self.args.robot), **self.bus_params}
         config = BridgeConfig.from_parameters(params)
-        self.sim_bus = can.Bus(interface='virtual', channel=params['can.channel'])
+        self.sim_bus = can.Bus(interface='virtual', channel=params['can_channel'])
         self.sim_runner = SimRunner(SimControllers(config, self.sim_bus))
         self.sim_runner.start()
 

@@ -55,7 +55,7 @@ class Lockstep:
 
     def __init__(self, parameters=None, bus_factory=can.Bus):
         channel = f'lockstep-{next(_channels)}-{id(self)}'
-        params = {**CONFIGURE_MARGINS, **(parameters or {}), 'can.interface': 'virtual', 'can.channel': channel}
+        params = {**CONFIGURE_MARGINS, **(parameters or {}), 'can_interface': 'virtual', 'can_channel': channel}
         self.config = BridgeConfig.from_parameters(params)
         self.clock = SimClock()
         self.sim_bus = can.Bus(interface='virtual', channel=channel)
