@@ -16,6 +16,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 
+from snakeboard_gaits.config import model_from_parameters
+
 # Setpoints: only the newest matters, a stale one is worse than a lost one. Reliable, so that a
 # subscriber with the default (reliable) QoS matches.
 SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -35,10 +37,6 @@ MEASURED_POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                                durability=DurabilityPolicy.VOLATILE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-
-# Model parameters as in config/robot.yaml and simulate_gait's --param, per system.
-MODEL_PARAMETERS = {'vis': ('m', 'j', 'R', 'H', 'm0', 'j0'), 'os': ('M', 'H', 'Jr', 'Jw')}
-
 
 class JointMessageError(ValueError):
     """A JointState that cannot be used; the text is ``'<kind>: <detail>'``."""
@@ -275,20 +273,12 @@ class ValidatedParameters:
         return SetParametersResult(successful=True)
 
 
-def model_arguments(values):
-    """Return ``(system, {name: value})`` for ``make_model`` from validated parameter values."""
-    system = values['system']
-    return system, {name: values[name] for name in MODEL_PARAMETERS[system]}
-
-
 def build_model(values):
     """Build the mechanics model named by the parameters; raise ``ValueError`` with the reason."""
-    from snakeboard_gaits.mechanics import make_model
-    system, kwargs = model_arguments(values)
     try:
-        return make_model(system, **kwargs)
+        return model_from_parameters(values)
     except (TypeError, ValueError) as error:
-        raise ValueError(f'model {system} {kwargs}: {error}') from None
+        raise ValueError(f'model {values["system"]}: {error}') from None
 
 
 # --- diagnostics ---------------------------------------------------------------------------------
