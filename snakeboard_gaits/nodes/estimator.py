@@ -20,11 +20,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from snakeboard_gaits.mechanics.se2 import wrap_angle
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            MEASURED_POSE_QOS, PATH_QOS, POSE_QOS, JointMessageError, Param,
                                            Rejections, ValidatedParameters, build_model, diagnostic_status,
                                            finite_list, integer, joint_sample, non_negative, number, number_list,
-                                           positive, run, stamp_ns)
+                                           positive, quaternion_to_yaw, run, stamp_ns, yaw_to_quaternion)
 
 INTERNAL_NAMES = ('rho', 'p',
                   'zeta_x', 'zeta_y', 'zeta_theta',
@@ -69,19 +70,6 @@ PENDING_MEASUREMENTS = 1000
 def due(last, t, period):
     """True when ``period`` seconds (measurement time) have passed since ``last`` (None: never)."""
     return last is None or t - last >= period - 1e-9
-
-
-def yaw_to_quaternion(yaw, quaternion):
-    quaternion.x, quaternion.y = 0.0, 0.0
-    quaternion.z, quaternion.w = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
-
-
-def quaternion_to_yaw(q):
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def wrap(angle):
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class ErrorStatistics:
@@ -286,7 +274,7 @@ class Estimator(Node):
             predicted = self._predicted_at(t)
             if predicted is None:
                 continue                               # older than the kept prediction
-            dx, dy, dtheta = xm - predicted[0], ym - predicted[1], wrap(thm - predicted[2])
+            dx, dy, dtheta = xm - predicted[0], ym - predicted[1], float(wrap_angle(thm - predicted[2]))
             self._errors.add(dx, dy, dtheta)
             error = PoseStamped()
             error.header.stamp.sec, error.header.stamp.nanosec = divmod(stamp, 1_000_000_000)

@@ -16,8 +16,8 @@ from std_srvs.srv import Trigger
 
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JointMessageError,
                                            Param, Rejections, ValidatedParameters, diagnostic_status,
-                                           joint_sample, non_negative, number, positive, run)
-from snakeboard_gaits.nodes.estimator import yaw_to_quaternion
+                                           joint_sample, non_negative, number, positive, run,
+                                           yaw_to_quaternion)
 from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
 
 # The twin integrates every joint sample (a lost one is a coarser interpolation, many a restart) and

@@ -206,7 +206,10 @@ class ExperimentRun:
                'can.command_disable_periods': 5 * periods, 'can.drive_heartbeat_timeout': SIM_STALL,
                # the bridge declares a drive lost after three of its heartbeat periods
                'can.cia402.drive_heartbeat_period': SIM_STALL / 3,
-               'can.odrive.heartbeat_period': SIM_STALL / 3}
+               'can.odrive.heartbeat_period': SIM_STALL / 3,
+               # configuration answers (SDO) and enabling, likewise
+               'can.cia402.sdo_timeout': SIM_STALL, 'can.answer_timeout': 5 * SIM_STALL,
+               'can.enable_timeout': 5 * SIM_STALL}
         return sim if args.feedback_rate is None else {**sim, 'can.feedback_rate': args.feedback_rate}
 
     def _twin_overrides(self):
