@@ -1,11 +1,15 @@
 """Shared node helpers: joints matched by name, every malformed JointState refused with its kind."""
 import math
 
+import numpy as np
 import pytest
+from geometry_msgs.msg import Quaternion
+from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 from snakeboard_gaits.nodes.common import (JointMessageError, finite_list, integer, joint_name_list,
-                                           joint_sample, match_joints, number, one_of)
+                                           joint_sample, match_joints, number, one_of, quaternion_to_yaw,
+                                           yaw_to_quaternion)
 
 NAMES = ['front_joint', 'rear_joint']
 
@@ -55,3 +59,14 @@ def test_parameter_checks():
     assert one_of('vis', 'os')('os') is None and 'vis' in one_of('vis', 'os')('tricycle')
     assert finite_list(2)([0.0, 1.0]) is None and finite_list(2)([0.0, math.nan]) and finite_list(2)([0.0])
     assert joint_name_list(NAMES) is None and joint_name_list(['a', 'a']) and joint_name_list(['a', ''])
+
+
+@pytest.mark.parametrize('yaw, pitch, roll', [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (-2.5, 0.0, 0.0),
+                                              (3.0, 0.3, -0.2), (-0.7, -0.4, 0.5)])
+def test_yaw_quaternion_conversions_agree_with_scipy_rotations(yaw, pitch, roll):
+    q = Quaternion()
+    yaw_to_quaternion(yaw, q)
+    expected = Rotation.from_euler('z', yaw).as_quat()          # x, y, z, w
+    assert np.allclose(np.array([q.x, q.y, q.z, q.w]) * np.sign(q.w * expected[3]), expected)
+    x, y, z, w = Rotation.from_euler('ZYX', [yaw, pitch, roll]).as_quat()
+    assert quaternion_to_yaw(Quaternion(x=x, y=y, z=z, w=w)) == pytest.approx(yaw)
