@@ -132,3 +132,20 @@ def test_analyze_experiment_refuses_bags_it_cannot_use(tmp_path, capsys):
 def test_pose_series_interpolates_linearly():
     series = PoseSeries(np.array([0.0, 1.0]), np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]]))
     assert np.allclose(series.at(0.25), [0.25, 0.5, 0.75])
+
+
+def test_gait_start_and_period_come_from_the_generator_diagnostics_without_metadata():
+    """A bag of `ros2 bag record` has no experiment.yaml: the generator's diagnostics carry both."""
+    from types import SimpleNamespace
+
+    from snakeboard_gaits.analysis.experiment import _gait_period, _gait_start_ns
+
+    def entry(**values):
+        status = SimpleNamespace(values=[SimpleNamespace(key=k, value=v) for k, v in values.items()])
+        return SimpleNamespace(msg=SimpleNamespace(status=[status]))
+    diagnostics = [entry(gait_start_ns='', period='6.28318531'),
+                   entry(gait_start_ns='1000000123', period='4.5'), entry(phase='idle')]
+    assert _gait_start_ns({}, diagnostics) == 1000000123
+    assert _gait_period({}, diagnostics) == 4.5
+    assert _gait_period({'gait': {'period': 2.0}}, diagnostics) == 2.0
+    assert _gait_period({}, [entry(phase='idle')]) is None

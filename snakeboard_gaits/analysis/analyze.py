@@ -57,7 +57,8 @@ def analyze(experiment, model, period=None, start=None, joint_offsets=(0.0, 0.0)
     experiment : Experiment
     model : mechanics model the prediction uses.
     period : float, optional
-        Gait period [s]; default ``metadata['gait']['period']``.
+        Gait period [s]; default the period the bag records (metadata ``gait.period``, else the gait
+        generator's diagnostics).
     start : float, optional
         Time of the first cycle's start [s from the first joint state]; default the gait start the
         bag records (metadata ``gait.start_ns`` or the gait generator's diagnostics), else
@@ -75,9 +76,10 @@ def analyze(experiment, model, period=None, start=None, joint_offsets=(0.0, 0.0)
     Analysis
     """
     gait = experiment.metadata.get('gait', {})
-    period = period if period is not None else gait.get('period')
+    period = period if period is not None else experiment.period
     if period is None:
-        raise ValueError('gait period unknown: not in the experiment metadata, pass it explicitly')
+        raise ValueError('gait period unknown: not in the experiment metadata nor in the gait '
+                         "generator's diagnostics, pass it explicitly")
     if start is None:
         start = experiment.gait_start
     if start is None:

@@ -44,19 +44,31 @@ class Experiment:
     metadata: dict = field(default_factory=dict)
     t0_ns: int = 0
     gait_start: float = None
+    period: float = None
+
+
+def _latest_diagnostic(diagnostics, key, parse):
+    """The newest value of ``key`` in the gait generator's diagnostics that ``parse`` accepts."""
+    for entry in reversed(diagnostics):
+        for status in entry.msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            try:
+                return parse(values[key])
+            except (KeyError, ValueError):
+                continue
+    return None
 
 
 def _gait_start_ns(metadata, diagnostics):
     """Stamp [ns] of the gait's phase 0: from the metadata, else the gait generator's diagnostics."""
     stamp = metadata.get('gait', {}).get('start_ns')
-    if stamp:
-        return int(stamp)
-    for entry in reversed(diagnostics):
-        for status in entry.msg.status:
-            values = {kv.key: kv.value for kv in status.values}
-            if values.get('gait_start_ns', '').isdigit():
-                return int(values['gait_start_ns'])
-    return None
+    return int(stamp) if stamp else _latest_diagnostic(diagnostics, 'gait_start_ns', int)
+
+
+def _gait_period(metadata, diagnostics):
+    """Gait period [s]: from the metadata, else the gait generator's diagnostics (bags of ros2 bag)."""
+    period = metadata.get('gait', {}).get('period')
+    return float(period) if period else _latest_diagnostic(diagnostics, 'period', float)
 
 
 def _stamp_ns(entry):
@@ -121,13 +133,14 @@ def load_experiment(bag, joint_names=None):
     t0_ns = min(_stamp_ns(e) for e in states)
     joints = _joint_series(sorted(states, key=_stamp_ns), names, t0_ns)
     setpoints = topics.get('/joint_setpoints')
-    start_ns = _gait_start_ns(metadata, topics.get('/diagnostics', []))
+    diagnostics = topics.get('/diagnostics', [])
+    start_ns = _gait_start_ns(metadata, diagnostics)
     return Experiment(
         joints=joints,
         setpoints=_joint_series(sorted(setpoints, key=_stamp_ns), names, t0_ns) if setpoints else None,
         measured=_pose_series(topics.get('/measured_pose', []), t0_ns),
         predicted_online=_pose_series(topics.get('/predicted_pose', []), t0_ns),
-        metadata=metadata, t0_ns=t0_ns,
+        metadata=metadata, t0_ns=t0_ns, period=_gait_period(metadata, diagnostics),
         gait_start=None if start_ns is None else (start_ns - t0_ns) * 1e-9)
 
 

@@ -9,14 +9,14 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
 from snakeboard_gaits.gaits.feasibility import Limits
 from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, SetpointScheduler
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            SETPOINT_QOS, JointMessageError, Param, Rejections, ValidatedParameters,
                                            build_model, diagnostic_status, finite_list, integer,
-                                           match_joints, non_negative, number, number_list, positive, run)
+                                           match_joints, non_negative, number, number_list, positive, run,
+                                           trigger_service)
 
 GENERATOR_PARAMETERS = [
     Param('gait', 'KD_VS_1', 'Name of a gait of the library (ignored when phi1 and phi2 are set)'),
@@ -89,8 +89,8 @@ class GaitGenerator(Node):
         self._publisher = self.create_publisher(JointState, 'joint_setpoints', SETPOINT_QOS)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, JOINT_STATE_QOS)
-        self.create_service(Trigger, '~/start', self._on_start)
-        self.create_service(Trigger, '~/stop', self._on_stop)
+        trigger_service(self, '~/start', self.start)
+        trigger_service(self, '~/stop', self.stop)
         self.create_timer(1.0, self._publish_diagnostics)
         if self.params['autostart']:
             ok, message = self.start()
@@ -164,14 +164,6 @@ class GaitGenerator(Node):
             self.get_logger().warning(f'no stop ramp within every limit, least violating used: {compromise}')
         return True, f'ramping home to {self._scheduler.home.tolist()}'
 
-    def _on_start(self, request, response):
-        response.success, response.message = self.start()
-        return response
-
-    def _on_stop(self, request, response):
-        response.success, response.message = self.stop()
-        return response
-
     # --- topics ----------------------------------------------------------------------------------
     def _on_joint_states(self, msg):
         try:
@@ -200,6 +192,7 @@ class GaitGenerator(Node):
             'cycle': setpoint.cycle if setpoint else 0,
             'cycles': self.params['cycles'] or 'until stopped',
             'gait_start_ns': self._stamp_ns(gait_start) if gait_start is not None else '',
+            'period': f'{self._gait.period:.9g}',
             'published': self._published,
             'rejected_joint_states': sum(self._rejections.counts.values()),
             'last_event': self._last_event,
