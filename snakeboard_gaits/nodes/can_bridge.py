@@ -19,13 +19,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
 from snakeboard_gaits.drives.bridge_core import BridgeCore, BridgeRunner, SetpointRejected, State
 from snakeboard_gaits.drives.config import DEFAULTS, BridgeConfig
 from snakeboard_gaits.drives.interface import DriveNotAnswering
 from snakeboard_gaits.nodes.common import (DIAGNOSTICS_QOS, JOINT_STATE_QOS, SETPOINT_QOS, Param,
-                                           diagnostic_status, run)
+                                           diagnostic_status, run, trigger_service)
 
 DIAGNOSTICS_PERIOD = 0.5
 LEVEL_OF_STATE = {State.CLOSED: DiagnosticStatus.WARN, State.INACTIVE: DiagnosticStatus.OK,
@@ -52,9 +51,9 @@ class CanBridgeNode(LifecycleNode):
         self.diagnostics = None
         self._timers = []
         self.create_subscription(JointState, 'joint_setpoints', self._on_setpoint, SETPOINT_QOS)
-        self.create_service(Trigger, '~/estop', self._service(lambda core: core.estop()))
-        self.create_service(Trigger, '~/recover', self._service(lambda core: core.recover()))
-        self.create_service(Trigger, '~/zero', self._service(lambda core: core.zero()))
+        trigger_service(self, '~/estop', self._with_core(lambda core: core.estop()))
+        trigger_service(self, '~/recover', self._with_core(lambda core: core.recover()))
+        trigger_service(self, '~/zero', self._with_core(lambda core: core.zero()))
         if self.get_parameter('autostart').value and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
             self.trigger_activate()
 
@@ -143,19 +142,12 @@ class CanBridgeNode(LifecycleNode):
         except SetpointRejected as refused:
             self.get_logger().warning(f'setpoint rejected: {refused}', throttle_duration_sec=1.0)
 
-    def _service(self, action):
-        def handle(request, response):
+    def _with_core(self, action):
+        """``action(core)`` as a service action, refused while the bridge is not configured."""
+        def call():
             core = self.core
-            if core is None:
-                response.success, response.message = False, 'bridge not configured'
-            else:
-                response.success, response.message = action(core)
-            if response.success:
-                self.get_logger().info(response.message)
-            else:
-                self.get_logger().warning(response.message)
-            return response
-        return handle
+            return (False, 'bridge not configured') if core is None else action(core)
+        return call
 
     def _publish_joint_states(self):
         core, publisher = self.core, self.joint_states

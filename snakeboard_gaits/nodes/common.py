@@ -15,6 +15,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
+from std_srvs.srv import Trigger
 
 from snakeboard_gaits.config import model_from_parameters
 
@@ -297,6 +298,33 @@ def diagnostic_status(name, level, message, values, hardware_id='snakeboard'):
     """Build a DiagnosticStatus whose key/values are the items of ``values`` as text."""
     return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
                             values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
+
+
+def trigger_service(node, name, action):
+    """Serve a std_srvs/Trigger ``name`` on ``node`` that answers with ``action()``.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    name : str
+        Service name, e.g. ``'~/reset'``.
+    action : callable() -> (bool, str)
+        Does the work and returns ``(success, message)``; the message is logged (a warning when
+        the action did not succeed).
+
+    Returns
+    -------
+    rclpy.service.Service
+    """
+    def handle(request, response):
+        response.success, response.message = action()
+        # Two call sites: rclpy refuses one logging call site that changes severity.
+        if response.success:
+            node.get_logger().info(response.message)
+        else:
+            node.get_logger().warning(response.message)
+        return response
+    return node.create_service(Trigger, name, handle)
 
 
 # --- main ----------------------------------------------------------------------------------------

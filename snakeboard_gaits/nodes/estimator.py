@@ -18,14 +18,14 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
 from snakeboard_gaits.mechanics.se2 import wrap_angle
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            MEASURED_POSE_QOS, PATH_QOS, POSE_QOS, JointMessageError, Param,
                                            Rejections, ValidatedParameters, build_model, diagnostic_status,
                                            finite_list, integer, joint_sample, non_negative, number, number_list,
-                                           positive, quaternion_to_yaw, run, stamp_ns, yaw_to_quaternion)
+                                           positive, quaternion_to_yaw, run, stamp_ns, trigger_service,
+                                           yaw_to_quaternion)
 
 INTERNAL_NAMES = ('rho', 'p',
                   'zeta_x', 'zeta_y', 'zeta_theta',
@@ -130,7 +130,7 @@ class Estimator(Node):
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, JOINT_STATE_QOS)
         self.create_subscription(PoseStamped, 'measured_pose', self._on_measured_pose, MEASURED_POSE_QOS)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        trigger_service(self, '~/reset', lambda: (True, self.reset()))
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(IDLE_FLUSH, self._flush_when_idle, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -170,11 +170,6 @@ class Estimator(Node):
         self._reset_state()
         source = 'measured pose' if self._measured is not None else 'initial_pose'
         return f'prediction restarts at rest at ({pose[0]:.4f}, {pose[1]:.4f}, {pose[2]:.4f}) ({source})'
-
-    def _on_reset(self, request, response):
-        response.success, response.message = True, self.reset()
-        self.get_logger().info(response.message)
-        return response
 
     # --- input -----------------------------------------------------------------------------------
     def _on_joint_states(self, msg):

@@ -12,12 +12,11 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JointMessageError,
                                            Param, Rejections, ValidatedParameters, diagnostic_status,
                                            joint_sample, non_negative, number, positive, run,
-                                           yaw_to_quaternion)
+                                           trigger_service, yaw_to_quaternion)
 from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
 
 # The twin integrates every joint sample (a lost one is a coarser interpolation, many a restart) and
@@ -77,7 +76,7 @@ class PlantSim(Node):
         self._pose_pub = self.create_publisher(PoseStamped, 'measured_pose', TWIN_QOS)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, TWIN_QOS)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        trigger_service(self, '~/reset', self._reset)
         self._frame_timer = self.create_timer(1.0 / self.params['twin.mocap.rate'], self._publish_frames)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -93,11 +92,9 @@ class PlantSim(Node):
         if getattr(self, '_frame_timer', None) is not None:
             self._frame_timer.timer_period_ns = int(1e9 / values['twin.mocap.rate'])
 
-    def _on_reset(self, request, response):
+    def _reset(self):
         self._apply(self.params.values)
-        response.success, response.message = True, 'twin restarts at the identity pose, at rest'
-        self.get_logger().info(response.message)
-        return response
+        return True, 'twin restarts at the identity pose, at rest'
 
     def _on_joint_states(self, msg):
         try:
