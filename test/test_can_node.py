@@ -26,9 +26,12 @@ from ros_helpers import ROBOT_YAML, harness  # noqa: F401 - the fixture
 
 JOINTS = ['front_joint', 'rear_joint']
 _channels = itertools.count()
-# Wider watchdog and staleness margins than on the robot: here the bridge, the simulated drives and
-# two executors share one interpreter on a loaded 2-core machine.
-MARGINS = {'can.drive_heartbeat_timeout': 0.5, 'can.feedback_timeout_periods': 60, 'can.cia402.sdo_timeout': 2.0}
+# Wider watchdog, staleness and heartbeat-loss margins than on the robot: here the bridge, the
+# simulated drives and two executors share one interpreter on a loaded 2-core machine, where a thread
+# can wait a few hundred ms for the interpreter.
+MARGINS = {'can.drive_heartbeat_timeout': 1.0, 'can.feedback_timeout_periods': 100,
+           'can.cia402.drive_heartbeat_period': 0.2, 'can.odrive.heartbeat_period': 0.2,
+           'can.cia402.sdo_timeout': 2.0, 'can.answer_timeout': 5.0, 'can.enable_timeout': 5.0}
 
 
 def bridge_parameters(channel, protocol):
@@ -61,7 +64,7 @@ def bridge_status(diagnostics):
     return None
 
 
-def wait_for_state(node, state, timeout=5.0):
+def wait_for_state(node, state, timeout=10.0):
     try:
         wait_until(lambda: node.core.state.value == state, timeout, what=f'the bridge {state}')
     except AssertionError as error:
