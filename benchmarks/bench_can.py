@@ -17,7 +17,6 @@ Usage: ``.venv/bin/python benchmarks/bench_can.py [--seconds 4] [--rates 200 500
 """
 import argparse
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -39,6 +38,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from snakeboard_gaits.drives import cia402, odrive  # noqa: E402
 from snakeboard_gaits.drives.bus import frame_bits  # noqa: E402
 from snakeboard_gaits.drives.config import BridgeConfig, load_parameters  # noqa: E402
+from snakeboard_gaits.drives.remote_bus import RemoteBusServer  # noqa: E402
 from snakeboard_gaits.drives.sim.lockstep import Lockstep  # noqa: E402
 from snakeboard_gaits.nodes.common import JOINT_STATE_QOS, SETPOINT_QOS  # noqa: E402
 
@@ -54,12 +54,6 @@ def cpu_seconds(pid):
     """User + system CPU time [s] of a process, from /proc."""
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
 
 
 def percentiles(values):
@@ -220,33 +214,22 @@ def main(args=None):
     parser.add_argument('--rates', type=int, nargs='+', default=[200, 500, 1000], help='control rates [Hz]')
     parser.add_argument('--protocols', nargs='+', default=['cia402', 'odrive'], choices=['cia402', 'odrive'])
     options = parser.parse_args(args)
-    port = free_port()
-    server = subprocess.Popen([sys.executable, '-m', 'can_remote', '-i', 'virtual', '-c', 'bench', '-H',
-                               '127.0.0.1', '-p', str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    url = f'ws://127.0.0.1:{port}/'
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        try:
-            socket.create_connection(('127.0.0.1', port), timeout=0.2).close()
-            break
-        except OSError:
-            time.sleep(0.05)
+    server = RemoteBusServer(channel='bench', timeout=20.0)
     rclpy.init()
     try:
         with tempfile.TemporaryDirectory() as workdir:
             for protocol in options.protocols:
                 for rate in options.rates:
-                    server_cpu = cpu_seconds(server.pid)
+                    server_cpu = cpu_seconds(server.process.pid)
                     began = time.monotonic()
-                    for line in measure(protocol, rate, options.seconds, url, workdir):
+                    for line in measure(protocol, rate, options.seconds, server.url, workdir):
                         print(line, flush=True)
                     print(f'{protocol:6s} {rate:4d} Hz  CPU python-can-remote server (whole run incl. start-up) '
-                          f'{100 * (cpu_seconds(server.pid) - server_cpu) / (time.monotonic() - began):5.1f} %',
+                          f'{100 * (cpu_seconds(server.process.pid) - server_cpu) / (time.monotonic() - began):5.1f} %',
                           flush=True)
     finally:
         rclpy.shutdown()
-        server.terminate()
-        server.wait(10)
+        server.close()
     return 0
 
 

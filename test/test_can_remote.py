@@ -3,12 +3,14 @@ vcan0 where the kernel has it: the bridge node, motor_sim and an observer. The b
 SIGKILL -> the drives stop by themselves; SIGTERM / SIGINT -> the bridge disables them before it
 exits.
 
-Margins for the relay (frames occasionally ~80 ms late on this machine): drive heartbeat consumer /
-ODrive watchdog 0.2 s, feedback staleness 40 periods (0.2 s).
+Margins for a loaded 2-core machine, where the relay delays frames by ~80 ms now and then and a
+process can stall for a few hundred ms: drive heartbeat consumer / ODrive watchdog 0.5 s, feedback
+staleness 100 periods (0.5 s), drive heartbeats every 0.2 s (lost after 0.6 s), answer and enable
+timeouts 5 s. Setpoints stream from a thread of their own, as from a gait generator, so the command
+timeout never disables the drives while the test waits. Every wait is on a condition, with a bound.
 """
 import re
 import signal
-import socket
 from pathlib import Path
 import subprocess
 import sys
@@ -24,36 +26,32 @@ from sensor_msgs.msg import JointState
 from ros_helpers import ROBOT_YAML, NodeProcess, harness, wait_until  # noqa: F401 - the fixture
 from snakeboard_gaits.drives import cia402, odrive
 from snakeboard_gaits.drives.config import BridgeConfig, load_parameters
+from snakeboard_gaits.drives.remote_bus import LOOPBACK, READY_TEXT, RemoteBusServer
 from snakeboard_gaits.nodes.common import SETPOINT_QOS
 
-DRIVE_TIMEOUT = 0.2
-STOP_BOUND = DRIVE_TIMEOUT + 0.5   # consumer/watchdog time + relay delay + motor_sim status period
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
+DRIVE_TIMEOUT = 0.5
+STOP_BOUND = DRIVE_TIMEOUT + 1.0   # consumer/watchdog time + relay delays and stalls of a loaded machine
 
 
 @pytest.fixture
 def remote_server():
     """A python-can-remote server on 127.0.0.1 sharing one virtual channel; yields its URL."""
-    port = free_port()
-    log = tempfile.TemporaryFile()
-    server = subprocess.Popen([sys.executable, '-m', 'can_remote', '-i', 'virtual', '-c', f'remote-{port}',
-                               '-H', '127.0.0.1', '-p', str(port)], stdout=log, stderr=subprocess.STDOUT)
+    with RemoteBusServer(timeout=20.0) as server:
+        yield server.url
 
-    def accepting():
+
+def test_remote_server_listens_on_loopback_only_and_relays_between_clients():
+    """What sim.launch.py relies on: the ready line names 127.0.0.1, and two clients share the bus."""
+    with RemoteBusServer(timeout=20.0) as server:
+        assert f'{READY_TEXT} {LOOPBACK}:{server.port}' in server.output()
+        sender, receiver = (can.Bus(interface='remote', channel=server.url) for _ in range(2))
         try:
-            socket.create_connection(('127.0.0.1', port), timeout=0.2).close()
-            return True
-        except OSError:
-            return False
-    wait_until(accepting, 10.0, interval=0.05, what='the python-can-remote server')
-    yield f'ws://127.0.0.1:{port}/'
-    server.terminate()
-    server.wait(10)
+            sender.send(can.Message(arbitration_id=0x123, data=[1, 2, 3], is_extended_id=False))
+            received = receiver.recv(10.0)
+        finally:
+            sender.shutdown()
+            receiver.shutdown()
+    assert received is not None and received.arbitration_id == 0x123 and bytes(received.data) == b'\x01\x02\x03'
 
 
 def config_file(tmp_path, protocol, interface, channel):
@@ -61,8 +59,10 @@ def config_file(tmp_path, protocol, interface, channel):
     block = document['/**']['ros__parameters']
     block.update({'protocol': protocol, 'can_interface': interface, 'can_channel': channel})
     can_section = block['can']
-    can_section.update({'drive_heartbeat_timeout': DRIVE_TIMEOUT, 'feedback_timeout_periods': 40})
-    can_section['cia402']['sdo_timeout'] = 2.0
+    can_section.update({'drive_heartbeat_timeout': DRIVE_TIMEOUT, 'feedback_timeout_periods': 100,
+                        'answer_timeout': 5.0, 'enable_timeout': 5.0})
+    can_section['cia402'].update({'sdo_timeout': 2.0, 'drive_heartbeat_period': 0.2})
+    can_section['odrive']['heartbeat_period'] = 0.2
     path = tmp_path / 'robot.yaml'
     path.write_text(yaml.safe_dump(document))
     return path
@@ -87,16 +87,43 @@ class Observer:
     def since(self, t0):
         return [m for t, m in list(self.frames) if t >= t0]
 
+    def first(self, t0, wanted):
+        """Receive time of the first frame since ``t0`` for which ``wanted(msg)`` holds, else None."""
+        return next((t for t, m in list(self.frames) if t >= t0 and wanted(m)), None)
+
     def close(self):
         self._stop.set()
         self._reader.join()
         self.bus.shutdown()
 
 
-def sim_states(output):
+def status_lines(log):
+    """motor_sim's status lines written so far."""
+    log.seek(0)
+    return [line for line in log.read().splitlines() if line.startswith('motor_sim: front_joint')]
+
+
+def sim_states(log):
     """Per status line of motor_sim: [(front stopped?, rear stopped?)]."""
-    return [tuple(s == 'stopped' for s in re.findall(r'(stopped|driven)', line))
-            for line in output.splitlines() if line.startswith('motor_sim: front_joint')]
+    return [tuple(s == 'stopped' for s in re.findall(r'(stopped|driven)', line)) for line in status_lines(log)]
+
+
+class SetpointStream:
+    """Publishes ``target`` every 10 ms from a thread of its own until stopped."""
+
+    def __init__(self, publisher, target):
+        self._stop = threading.Event()
+        msg = JointState(name=['front_joint', 'rear_joint'], position=list(target))
+        self._thread = threading.Thread(target=self._run, args=(publisher, msg), daemon=True)
+        self._thread.start()
+
+    def _run(self, publisher, msg):
+        while not self._stop.wait(0.01):
+            publisher.publish(msg)
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join()
 
 
 @pytest.mark.parametrize('protocol', ['cia402', 'odrive'])
@@ -120,74 +147,91 @@ def run_end_to_end(protocol, interface, channel, tmp_path, harness):  # noqa: F8
                             '--config', str(path), '--status-period', '0.1'],
                            stdout=sim_log, stderr=subprocess.STDOUT, text=True)
     observer = Observer(interface, channel)
-    bridge = None
+    bridge = stream = None
     try:
         states = harness.collect(JointState, 'joint_states')
         bridge = NodeProcess('can_bridge_node', params_files=[path], parameters={'autostart': 'true'})
         publisher = harness.node.create_publisher(JointState, 'joint_setpoints', SETPOINT_QOS)
-        harness.wait_for_subscribers(publisher)
+        # a process start on a loaded machine, then discovery
+        harness.wait_for_subscribers(publisher, timeout=30.0)
         target = [0.25, -0.15]
-
-        def reached():
-            publisher.publish(JointState(name=['front_joint', 'rear_joint'], position=target))
-            return states and all(abs(p - t) < 0.01 for p, t in zip(states[-1].position, target))
-        wait_until(reached, 20.0, interval=0.01, what='joint_states at the setpoint')
-        # joint_states reflect the simulated motors (motor_sim prints motor revolutions).
-        time.sleep(0.3)
-        sim_log.seek(0)
-        revs = [float(v) for v in re.findall(r'pos=(-?[0-9.]+) rev', sim_log.read().splitlines()[-1])]
+        stream = SetpointStream(publisher, target)
+        try:
+            wait_until(lambda: states and all(abs(p - t) < 0.01 for p, t in zip(states[-1].position, target)),
+                       30.0, interval=0.01, what='joint_states at the setpoint')
+        except AssertionError as error:
+            raise AssertionError(f'{error}; last {states[-1:]}; motor_sim {status_lines(sim_log)[-1:]}; '
+                                 f'bridge: {bridge.output()}') from None
+        # joint_states reflect the simulated motors: a status line begun after the setpoint was reached
+        printed = len(status_lines(sim_log))
+        wait_until(lambda: len(status_lines(sim_log)) >= printed + 2, 10.0, interval=0.02,
+                   what='a fresh motor_sim status line')
+        revs = [float(v) for v in re.findall(r'pos=(-?[0-9.]+) rev', status_lines(sim_log)[-1])]
         transmissions = BridgeConfig.from_parameters(load_parameters(path)).transmissions
         assert [t.to_joint(r * t.units_per_rev) for t, r in zip(transmissions, revs)] == \
             pytest.approx(list(states[-1].position), abs=0.01)
 
         bridge.process.kill()                      # SIGKILL: no chance to disable anything
-        bridge.process.wait(10)
         killed = time.monotonic()
-        time.sleep(STOP_BOUND)   # the drives' own timeouts at work: nothing to poll for
-        sim_log.seek(0)
-        lines = sim_states(sim_log.read())
-        assert lines and lines[-1] == (True, True), 'drives still driven after the bridge died'
-        late = observer.since(killed + DRIVE_TIMEOUT + 0.3)
+        stream.stop()
+        bridge.process.wait(10)
+        # Each drive stops by itself (heartbeat consumer / watchdog) within STOP_BOUND of the kill.
         if protocol == 'cia402':
-            emcy = {m.arbitration_id - cia402.EMCY_BASE for m in observer.since(killed)
-                    if m.arbitration_id in (0x81, 0x82)
-                    and cia402.decode_emcy(m.data).code == cia402.EMCY_HEARTBEAT_ERROR}
-            assert emcy == {1, 2}
+            def stopped(node):
+                return lambda m: (m.arbitration_id == cia402.EMCY_BASE + node
+                                  and cia402.decode_emcy(m.data).code == cia402.EMCY_HEARTBEAT_ERROR)
         else:
-            beats = [odrive.decode_heartbeat(m.data) for m in late
-                     if odrive.split_id(m.arbitration_id)[1] == odrive.Cmd.HEARTBEAT]
-            assert beats and all(error & odrive.WATCHDOG_TIMER_EXPIRED and state is odrive.AxisState.IDLE
-                                 for error, state in beats)
+            def stopped(node):
+                return lambda m: (odrive.split_id(m.arbitration_id) == (node, odrive.Cmd.HEARTBEAT)
+                                  and (beat := odrive.decode_heartbeat(m.data))[1] is odrive.AxisState.IDLE
+                                  and beat[0] & odrive.WATCHDOG_TIMER_EXPIRED)
+        wait_until(lambda: all(observer.first(killed, stopped(n)) for n in (1, 2)), STOP_BOUND, interval=0.02,
+                   what='both drives reporting their own stop')
+        wait_until(lambda: sim_states(sim_log)[-1:] == [(True, True)], STOP_BOUND, interval=0.02,
+                   what='motor_sim reporting both motors stopped')
+        if protocol == 'odrive':
+            for node in (1, 2):   # and they stay stopped, the watchdog error latched
+                since = observer.first(killed, stopped(node))
+                beats = [m for m in observer.since(since) if odrive.split_id(m.arbitration_id)
+                         == (node, odrive.Cmd.HEARTBEAT)]
+                assert all(stopped(node)(m) for m in beats)
 
         # A new bridge clears the faults on activation; SIGTERM then disables the drives.
         states.clear()
         bridge = NodeProcess('can_bridge_node', params_files=[path], parameters={'autostart': 'true'})
-        wait_until(lambda: len(states) > 5, 20.0, what='joint_states of the second bridge')
+        wait_until(lambda: len(states) > 5, 30.0, what='joint_states of the second bridge')
         try:
-            wait_until(lambda: (sim_log.seek(0), sim_states(sim_log.read())[-1] == (False, False))[1], 10.0,
+            wait_until(lambda: sim_states(sim_log)[-1:] == [(False, False)], 20.0, interval=0.02,
                        what='the drives enabled again')
         except AssertionError as error:
             raise AssertionError(f'{error}: {bridge.output()}') from None
         stop_sent = time.monotonic()
         # Either signal disables the drives: SIGTERM (a service manager) and SIGINT (Ctrl-C).
         code, output = bridge.stop(sig=signal.SIGTERM if protocol == 'cia402' else signal.SIGINT)
-        time.sleep(0.3)   # frames still in the relay
         assert code == 0, output
-        after = observer.since(stop_sent)
         if protocol == 'cia402':
-            words = [cia402.unpack_pdo(cia402.RPDO_MAPPING[0], m.data)[0] for m in after
-                     if m.arbitration_id in (0x201, 0x202)]
-            assert words and words[-1] == cia402.Controlword.SHUTDOWN
-            reported = [cia402.decode_statusword(cia402.unpack_pdo(cia402.TPDO_MAPPING[0], m.data)[0])
-                        for m in after if m.arbitration_id in (0x181, 0x182)]
-            assert reported[-2:] == [cia402.State402.READY_TO_SWITCH_ON] * 2
+            def last_reported(node):   # no SYNC after the exit: each drive's last TPDO is its final state
+                tpdos = [m for m in observer.since(stop_sent) if m.arbitration_id == 0x180 + node]
+                return tpdos and cia402.decode_statusword(cia402.unpack_pdo(cia402.TPDO_MAPPING[0],
+                                                                            tpdos[-1].data)[0])
+            # frames may still be in the relay
+            wait_until(lambda: all(last_reported(n) is cia402.State402.READY_TO_SWITCH_ON for n in (1, 2)), 5.0,
+                       interval=0.02, what=f'both drives reporting READY TO SWITCH ON: {output}')
+            for node in (1, 2):
+                words = [cia402.unpack_pdo(cia402.RPDO_MAPPING[0], m.data)[0] for m in observer.since(stop_sent)
+                         if m.arbitration_id == 0x200 + node]
+                assert words and words[-1] == cia402.Controlword.SHUTDOWN
         else:
-            idle = [m for m in after if odrive.split_id(m.arbitration_id)[1] == odrive.Cmd.SET_AXIS_STATE
-                    and m.data[0] == odrive.AxisState.IDLE]
-            assert {odrive.split_id(m.arbitration_id)[0] for m in idle} == {1, 2}, \
-                (output, sorted({odrive.split_id(m.arbitration_id) for m in after}))
+            def idled():
+                return {odrive.split_id(m.arbitration_id)[0] for m in observer.since(stop_sent)
+                        if odrive.split_id(m.arbitration_id)[1] == odrive.Cmd.SET_AXIS_STATE
+                        and m.data[0] == odrive.AxisState.IDLE}
+            wait_until(lambda: idled() == {1, 2}, 5.0, interval=0.02,
+                       what=f'Set_Axis_State IDLE to both axes: {output}')
         bridge = None
     finally:
+        if stream is not None:
+            stream.stop()
         if bridge is not None:
             bridge.stop()
         observer.close()
