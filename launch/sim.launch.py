@@ -2,28 +2,54 @@
 
     ros2 launch snakeboard_gaits sim.launch.py gait:=PD_VS_1 record:=true
 
-The simulated controllers and the bridge share a bus that processes can share: socketcan on vcan0 by
-default (`ip link add vcan0 type vcan && ip link set vcan0 up`); every argument of robot.launch.py
-applies.
+The simulated controllers and the bridge share a bus that processes can share. By default
+(`can_interface:=remote`) that is a python-can-remote server this file starts on 127.0.0.1
+(`can_remote_port`, default 54701; the channel is then its URL): no kernel vcan needed, and the robot
+starts once the server listens. With a vcan (`ip link add vcan0 type vcan && ip link set vcan0 up`):
+`can_interface:=socketcan can_channel:=vcan0`. Every argument of robot.launch.py applies.
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription
+from launch.actions import (DeclareLaunchArgument, ExecuteProcess, IncludeLaunchDescription, OpaqueFunction,
+                            RegisterEventHandler)
+from launch.event_handlers import OnProcessIO
 from launch.launch_description_sources import PythonLaunchDescriptionSource
 from launch.substitutions import LaunchConfiguration
 
+from snakeboard_gaits.drives.remote_bus import DEFAULT_PORT, READY_TEXT, channel_url, server_command
+
 PACKAGE = 'snakeboard_gaits'
-FORWARDED = {'gait': 'KD_VS_1', 'can_interface': 'socketcan', 'can_channel': 'vcan0',
+FORWARDED = {'gait': 'KD_VS_1', 'can_interface': 'remote', 'can_channel': 'vcan0',
              'can_bitrate': '1000000', 'record': 'false', 'bag': 'experiment'}
 
 
-def generate_launch_description():
+def robot_and_bus(context):
+    """The robot launch; with ``can_interface:=remote`` behind a loopback python-can-remote server."""
+    values = {name: LaunchConfiguration(name).perform(context) for name in FORWARDED}
+    if values['can_interface'] != 'remote':
+        return [include_robot(values)]
+    port = int(LaunchConfiguration('can_remote_port').perform(context))
+    robot = include_robot({**values, 'can_channel': channel_url(port)})
+    server = ExecuteProcess(cmd=server_command(port), name='can_remote_server', output='screen')
+    # The clients connect once at start-up: start them when the server says it listens.
+    started = RegisterEventHandler(OnProcessIO(
+        target_action=server, on_stderr=lambda event: [robot] if READY_TEXT.encode() in event.text else None))
+    return [started, server]
+
+
+def include_robot(values):
     robot_launch = os.path.join(get_package_share_directory(PACKAGE), 'launch', 'robot.launch.py')
+    return IncludeLaunchDescription(PythonLaunchDescriptionSource(robot_launch),
+                                    launch_arguments={**values, 'sim': 'true'}.items())
+
+
+def generate_launch_description():
     arguments = [DeclareLaunchArgument(name, default_value=default) for name, default in FORWARDED.items()]
-    forwarded = {name: LaunchConfiguration(name) for name in FORWARDED}
     return LaunchDescription(arguments + [
-        IncludeLaunchDescription(PythonLaunchDescriptionSource(robot_launch),
-                                 launch_arguments={**forwarded, 'sim': 'true'}.items()),
+        DeclareLaunchArgument('can_remote_port', default_value=str(DEFAULT_PORT),
+                              description='TCP port on 127.0.0.1 of the python-can-remote server '
+                                          '(can_interface:=remote)'),
+        OpaqueFunction(function=robot_and_bus),
     ])

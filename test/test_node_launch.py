@@ -4,11 +4,13 @@
 """
 import ast
 import importlib
+import importlib.util
 
 import pytest
 import yaml
 
 from ros_helpers import CONFIG, REPO
+from snakeboard_gaits.drives import remote_bus
 from snakeboard_gaits.nodes.common import COMMON_PARAMETERS
 from snakeboard_gaits.nodes.estimator import Estimator
 from snakeboard_gaits.nodes.gait_generator import GaitGenerator
@@ -78,14 +80,58 @@ def test_every_file_the_launch_files_name_exists_and_is_installed():
             assert (INSTALL / 'share' / PACKAGE / folder / name).exists(), f'{name} not installed'
 
 
+def module_constant(path, name):
+    """The literal value assigned to ``name`` at the top of a file."""
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Assign) and any(getattr(t, 'id', '') == name for t in node.targets):
+            return ast.literal_eval(node.value)
+    raise AssertionError(f'{path.name} assigns no {name}')
+
+
+def called_names(path):
+    tree = ast.parse(path.read_text())
+    return {getattr(node.func, 'id', getattr(node.func, 'attr', None)) for node in ast.walk(tree)
+            if isinstance(node, ast.Call)}
+
+
 def test_sim_launch_forwards_only_arguments_robot_launch_declares():
-    forwarded = declared_arguments(LAUNCH / 'sim.launch.py') or set()
     tree = ast.parse((LAUNCH / 'sim.launch.py').read_text())
-    forwarded |= {key.value for node in ast.walk(tree) if isinstance(node, ast.Dict) for key in node.keys
-                  if isinstance(key, ast.Constant)}
+    forwarded = {key.value for node in ast.walk(tree) if isinstance(node, ast.Dict) for key in node.keys
+                 if isinstance(key, ast.Constant)}
     robot_arguments = declared_arguments(LAUNCH / 'robot.launch.py')
     assert {'gait', 'can_interface', 'can_channel', 'record', 'sim'} <= robot_arguments
     assert forwarded - {'sim'} <= robot_arguments and 'sim' in forwarded
+
+
+def test_what_the_launch_files_import_from_the_package_exists():
+    """`launch` is not importable here, so the package names the launch files import are checked."""
+    checked = 0
+    for name in LAUNCH_FILES:
+        for node in ast.walk(ast.parse((LAUNCH / name).read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module.startswith(PACKAGE):
+                module = importlib.import_module(node.module)
+                missing = [alias.name for alias in node.names if not hasattr(module, alias.name)]
+                assert not missing, (name, node.module, missing)
+                checked += 1
+    assert checked >= 2
+
+
+def test_sim_launch_needs_no_vcan_by_default_and_its_bus_server_stays_on_loopback():
+    """Default can_interface:=remote: a python-can-remote server (installed) on 127.0.0.1 that the
+    bridge and motor_sim reach by its URL; the robot starts on the server's ready line (which
+    test_can_remote.py checks the real server prints)."""
+    sim_launch = LAUNCH / 'sim.launch.py'
+    assert module_constant(sim_launch, 'FORWARDED')['can_interface'] == 'remote'
+    assert 'can_remote_port' in declared_arguments(sim_launch)
+    assert {'server_command', 'channel_url', 'OnProcessIO', 'ExecuteProcess'} <= called_names(sim_launch)
+    assert 'READY_TEXT' in {node.id for node in ast.walk(ast.parse(sim_launch.read_text()))
+                            if isinstance(node, ast.Name)}
+    assert importlib.util.find_spec('can_remote') is not None, 'python-can-remote is not installed'
+    command = remote_bus.server_command(remote_bus.DEFAULT_PORT)
+    assert command[1:3] == ['-m', 'can_remote']
+    assert command[command.index('-H') + 1] == '127.0.0.1' and '0.0.0.0' not in command
+    assert command[command.index('-p') + 1] == str(remote_bus.DEFAULT_PORT)
+    assert remote_bus.channel_url(remote_bus.DEFAULT_PORT) == f'ws://127.0.0.1:{remote_bus.DEFAULT_PORT}/'
 
 
 @pytest.mark.parametrize('node_class, file_name, node_name', [
