@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from ros_helpers import CONFIG, REPO
+from snakeboard_gaits.config import load_parameters
 from snakeboard_gaits.drives import remote_bus
 from snakeboard_gaits.nodes.common import COMMON_PARAMETERS
 from snakeboard_gaits.nodes.estimator import Estimator
@@ -146,16 +147,8 @@ def test_parameter_files_set_only_declared_parameters_with_valid_values(node_cla
         assert param.check is None or param.check(converted) is None, (name, value)
 
 
-def flatten(tree, prefix=''):
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            yield from flatten(value, f'{prefix}{key}.')
-        else:
-            yield f'{prefix}{key}', value
-
-
 def test_robot_yaml_provides_every_shared_parameter_with_a_valid_value():
-    values = dict(flatten(yaml.safe_load((CONFIG / 'robot.yaml').read_text())['/**']['ros__parameters']))
+    values = load_parameters(CONFIG / 'robot.yaml')
     for param in COMMON_PARAMETERS:
         assert param.name in values, f'robot.yaml lacks {param.name}'
         converted = param.convert(values[param.name])

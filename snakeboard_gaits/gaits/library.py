@@ -7,7 +7,6 @@ need their model (the direction field depends on it), so they are built at the s
 import re
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 from typing import Optional
 
 import numpy as np
@@ -181,17 +180,6 @@ def _spec(name, entry):
                     disagreement=str(entry.get('disagreement', '')))
 
 
-def library_path():
-    """config/gaits.yaml: installed with the package, else the source tree's."""
-    try:
-        path = config_path('gaits.yaml')
-    except FileNotFoundError:
-        path = None
-    if path is None or not path.is_file():
-        path = Path(__file__).resolve().parents[2] / 'config' / 'gaits.yaml'
-    return path
-
-
 def load_library(path=None):
     """Read and validate a gait library file (default: the package's config/gaits.yaml).
 
@@ -205,7 +193,7 @@ def load_library(path=None):
     ValueError
         If the file is malformed; the message names the gait and the field.
     """
-    with open(library_path() if path is None else path, encoding='utf-8') as stream:
+    with open(config_path('gaits.yaml') if path is None else path, encoding='utf-8') as stream:
         document = yaml.safe_load(stream) or {}
     gaits = document.get('gaits') if isinstance(document, dict) else None
     if not isinstance(gaits, dict):
