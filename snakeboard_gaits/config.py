@@ -42,15 +42,27 @@ def flatten(tree, prefix=''):
     return flat
 
 
-def load_parameters(path=None):
-    """The ``/**: ros__parameters`` block of a parameter file (default robot.yaml), flattened."""
+def parameter_block(path=None):
+    """The ``/**: ros__parameters`` block of a parameter file (default robot.yaml), nested as written.
+
+    Raises
+    ------
+    ValueError
+        If the file has no such block (a mapping).
+    """
     path = config_path() if path is None else Path(path)
     with open(path, encoding='utf-8') as stream:
-        document = yaml.safe_load(stream) or {}
-    block = document.get('/**', {}).get('ros__parameters') if isinstance(document, dict) else None
+        document = yaml.safe_load(stream)
+    section = document.get('/**') if isinstance(document, dict) else None
+    block = section.get('ros__parameters') if isinstance(section, dict) else None
     if not isinstance(block, dict):
         raise ValueError(f'{path}: no "/**: ros__parameters:" block')
-    return flatten(block)
+    return block
+
+
+def load_parameters(path=None):
+    """The ``/**: ros__parameters`` block of a parameter file (default robot.yaml), flattened."""
+    return flatten(parameter_block(path))
 
 
 def model_from_parameters(params, system=None, **overrides):
