@@ -7,9 +7,9 @@ from geometry_msgs.msg import Quaternion
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
+from snakeboard_gaits.mechanics.se2 import quaternion_to_yaw, yaw_to_quaternion
 from snakeboard_gaits.nodes.common import (JointMessageError, finite_list, integer, joint_name_list,
-                                           joint_sample, match_joints, number, one_of, quaternion_to_yaw,
-                                           yaw_to_quaternion)
+                                           joint_sample, match_joints, number, one_of)
 
 NAMES = ['front_joint', 'rear_joint']
 

@@ -10,7 +10,7 @@ from std_srvs.srv import Trigger
 
 from ros_helpers import NodeProcess, harness, wait_until  # noqa: F401 (harness is a fixture)
 from snakeboard_gaits.gaits.base import SinusoidGait
-from snakeboard_gaits.nodes.common import quaternion_to_yaw
+from snakeboard_gaits.mechanics.se2 import quaternion_to_yaw
 from snakeboard_gaits.nodes.plant_sim import TWIN_QOS, PlantSim
 from snakeboard_gaits.plant import vis_plant
 

@@ -1,4 +1,6 @@
 """SE(2): poses g = (x, y, theta), body velocities xi = (v1, v2, omega), with g_dot = g xi (left-invariant)."""
+import math
+
 import numpy as np
 
 
@@ -52,3 +54,15 @@ def inverse(g):
 def wrap_angle(a):
     """Angle(s) wrapped to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def yaw_to_quaternion(yaw, quaternion):
+    """Set ``quaternion`` (any object with x, y, z, w, e.g. a geometry_msgs/Quaternion) in place to
+    the rotation by ``yaw`` about z."""
+    quaternion.x, quaternion.y = 0.0, 0.0
+    quaternion.z, quaternion.w = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+def quaternion_to_yaw(q):
+    """The heading (ZYX yaw, in [-pi, pi]) of a quaternion ``q`` with fields x, y, z, w."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))

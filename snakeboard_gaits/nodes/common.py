@@ -88,17 +88,6 @@ def match_joints(msg, joint_names, need_velocity=True):
     return positions, velocities
 
 
-def yaw_to_quaternion(yaw, quaternion):
-    """Set a geometry_msgs/Quaternion in place to the rotation by ``yaw`` about z."""
-    quaternion.x, quaternion.y = 0.0, 0.0
-    quaternion.z, quaternion.w = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
-
-
-def quaternion_to_yaw(q):
-    """The heading (rotation about z, in (-pi, pi]) of a geometry_msgs/Quaternion."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
 def stamp_ns(stamp):
     """Return a builtin_interfaces/Time as integer nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec

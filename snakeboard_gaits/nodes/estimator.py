@@ -19,13 +19,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from snakeboard_gaits.mechanics.se2 import wrap_angle
+from snakeboard_gaits.mechanics.se2 import quaternion_to_yaw, wrap_angle, yaw_to_quaternion
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            MEASURED_POSE_QOS, PATH_QOS, POSE_QOS, JointMessageError, Param,
                                            Rejections, ValidatedParameters, build_model, diagnostic_status,
                                            finite_list, integer, joint_sample, non_negative, number, number_list,
-                                           positive, quaternion_to_yaw, run, stamp_ns, trigger_service,
-                                           yaw_to_quaternion)
+                                           positive, run, stamp_ns, trigger_service)
 
 INTERNAL_NAMES = ('rho', 'p',
                   'zeta_x', 'zeta_y', 'zeta_theta',

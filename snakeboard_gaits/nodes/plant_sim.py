@@ -13,10 +13,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from snakeboard_gaits.mechanics.se2 import yaw_to_quaternion
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JointMessageError,
                                            Param, Rejections, ValidatedParameters, diagnostic_status,
                                            joint_sample, non_negative, number, positive, run,
-                                           trigger_service, yaw_to_quaternion)
+                                           trigger_service)
 from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
 
 # The twin integrates every joint sample (a lost one is a coarser interpolation, many a restart) and
