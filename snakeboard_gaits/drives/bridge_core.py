@@ -87,20 +87,28 @@ class SlewLimiter:
     def step(self, goal_p, goal_v):
         """Advance one period towards ``goal_p`` with feed-forward ``goal_v``; return (p, v)."""
         pmax, vmax, amax = self.limits
-        target = np.clip(goal_p, -pmax, pmax)
-        ff = np.where(np.abs(goal_p) > pmax, 0.0, np.clip(goal_v, -vmax, vmax))
-        e = target - self.p
-        # The fastest speed from which a stop within |e| is possible in steps of dt (discrete braking).
-        step = amax * self.dt
-        braking = step * (np.sqrt(0.25 + 2 * np.abs(e) / (step * self.dt)) - 0.5)
-        feedback = np.sign(e) * np.minimum(braking, np.abs(e) / self.dt)
-        wanted = np.clip(ff + feedback, -vmax, vmax)
-        self.v = self.v + np.clip(wanted - self.v, -amax * self.dt, amax * self.dt)
-        moved = self.p + self.v * self.dt
-        # At a joint limit the position wins: no velocity feed-forward pushing beyond it.
-        self.v = np.where(np.abs(moved) > pmax, 0.0, self.v)
-        self.p = np.clip(moved, -pmax, pmax)
+        dt = self.dt
+        dv = amax * dt
+        # Per joint in floats: numpy's per-call overhead on two elements cost a tenth of a 1 kHz tick.
+        p_next, v_next = [], []
+        for p, v, gp, gv in zip(self.p.tolist(), self.v.tolist(), np.asarray(goal_p, dtype=float).tolist(),
+                                np.asarray(goal_v, dtype=float).tolist()):
+            ff = 0.0 if abs(gp) > pmax else _clip(gv, vmax)
+            e = _clip(gp, pmax) - p
+            # The fastest speed from which a stop within |e| is possible in steps of dt (discrete braking).
+            braking = dv * (math.sqrt(0.25 + 2 * abs(e) / (dv * dt)) - 0.5)
+            v += _clip(_clip(ff + math.copysign(min(braking, abs(e) / dt), e), vmax) - v, dv)
+            moved = p + v * dt
+            # At a joint limit the position wins: no velocity feed-forward pushing beyond it.
+            v_next.append(0.0 if abs(moved) > pmax else v)
+            p_next.append(_clip(moved, pmax))
+        self.p, self.v = np.array(p_next), np.array(v_next)
         return self.p.copy(), self.v.copy()
+
+
+def _clip(x, bound):
+    """``x`` limited to [-bound, bound]."""
+    return -bound if x < -bound else bound if x > bound else x
 
 
 @dataclass(frozen=True)
@@ -361,8 +369,9 @@ class BridgeCore:
             if self._bus_broken:
                 self._try_reopen(now)
                 return
-            self._check_drives(now)
-            self._advance_state(now)
+            statuses = [d.status() for d in self.drives]   # as of the frames received so far
+            self._check_drives(now, statuses)
+            self._advance_state(now, statuses)
             goal = GOAL_OF_STATE[self.state]
             if goal == 'enable' and self.state is not State.ENABLING:
                 p, v = self.limiter.step(self.goal_p, self.goal_v)
@@ -382,13 +391,14 @@ class BridgeCore:
     # ---- internals (called with the lock held) ----------------------------------------------------
 
     def _send_all(self, frames):
+        now = self.clock()
         for msg in frames:
             try:
                 self.port.send(msg, timeout=0.0)
             except (can.CanError, OSError) as exc:
                 self.bus_failed(f'send failed: {exc}')
                 return
-            self.load.add(self.clock(), msg)
+            self.load.add(now, msg)
             self.counters['frames_tx'] += 1
 
     def _try_reopen(self, now):
@@ -407,14 +417,14 @@ class BridgeCore:
             self._watch_from = now
         self.stop_now('quick_stop')
 
-    def _check_drives(self, now):
+    def _check_drives(self, now, statuses):
         if self.state in (State.FAULT, State.ESTOP):
             return
         # Staleness counts once the drives are configured (and again after a reopened bus) for every
         # drive heard from since, and for all of them once answer_timeout has passed.
         watch_from = math.inf if self._watch_from is None else self._watch_from
         grace_over = now >= watch_from + self.config.answer_timeout
-        for drive in self.drives:
+        for drive, status in zip(self.drives, statuses):
             for what, stamp, limit in (
                     ('feedback', None if drive.feedback is None else drive.feedback.stamp,
                      self.config.feedback_timeout),
@@ -424,7 +434,6 @@ class BridgeCore:
                     self._fault(f'{drive.joint} (node {drive.node_id}): {what} stale for '
                                 f'{age * 1e3:.0f} ms (limit {limit * 1e3:.0f} ms)')
                     return
-            status = drive.status()
             if status.fault and self.state is not State.RECOVERING:
                 self._fault(f'{drive.joint} (node {drive.node_id}): {status.text or status.state}')
                 return
@@ -432,8 +441,7 @@ class BridgeCore:
                 self._fault(f'{drive.joint} (node {drive.node_id}) left its enabled state: {status.state}')
                 return
 
-    def _advance_state(self, now):
-        statuses = [d.status() for d in self.drives]
+    def _advance_state(self, now, statuses):
         if self.state is State.RECOVERING:
             if all(d.confirmed for d in self.drives) and not any(s.fault for s in statuses):
                 self._set_state(State.ENABLING, 'faults cleared, enabling')
@@ -538,7 +546,12 @@ class BridgeRunner(threading.Thread):
                 now = time.monotonic()
                 if now >= next_tick:
                     self.core.tick()
-                    next_tick = max(next_tick + period, now)
+                    # A tick late by part of a period shortens the next wait, so the rate stays the
+                    # configured one (the limiter steps a period each tick); after a whole lost period
+                    # the schedule restarts from now instead of bursting.
+                    next_tick += period
+                    if next_tick <= now:
+                        next_tick = now + period
                 if self.core.bus_ok:
                     self.core.receive(max(0.0, next_tick - time.monotonic()))
                 else:

@@ -7,6 +7,7 @@ SDO 0x600/0x580 + node, heartbeat 0x700 + node. The drive runs in cyclic synchro
 TPDOs. Configuration at start-up goes over SDO with the `canopen` library's client.
 """
 import enum
+import functools
 import struct
 from dataclasses import dataclass
 from importlib import resources
@@ -217,19 +218,26 @@ def _fmt(obj):
     return code if index in SIGNED_OBJECTS else code.upper()
 
 
+@functools.lru_cache(maxsize=None)
+def _layout(mapping):
+    """The compiled little-endian layout of a (tuple) mapping; PDOs are packed every control tick."""
+    return struct.Struct('<' + ''.join(_fmt(obj) for obj in mapping))
+
+
 def pack_pdo(mapping, values):
     """Pack ``values`` (one per mapped object, in order) little-endian as the mapping lays them out."""
-    return struct.pack('<' + ''.join(_fmt(obj) for obj in mapping), *(int(v) for v in values))
+    return _layout(tuple(mapping)).pack(*(int(v) for v in values))
 
 
 def unpack_pdo(mapping, data):
     """Unpack PDO data into a tuple of integers, one per mapped object."""
-    fmt = '<' + ''.join(_fmt(obj) for obj in mapping)
-    if len(data) < struct.calcsize(fmt):
-        raise ValueError(f'PDO of {len(data)} bytes is shorter than its mapping ({struct.calcsize(fmt)})')
-    return struct.unpack_from(fmt, bytes(data))
+    layout = _layout(tuple(mapping))
+    if len(data) < layout.size:
+        raise ValueError(f'PDO of {len(data)} bytes is shorter than its mapping ({layout.size})')
+    return layout.unpack_from(bytes(data))
 
 
+@functools.lru_cache(maxsize=1024)
 def decode_statusword(statusword):
     """Return the :class:`State402` of a statusword."""
     for mask, value, state in _STATUSWORD_PATTERNS:
