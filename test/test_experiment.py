@@ -53,11 +53,19 @@ def test_chain_moves_the_twin_as_claimed_and_prediction_matches(tmp_path, gait):
     # 120 Hz frames are interpolated there linearly: error at most max|second derivative| dt^2 / 8
     # per end (the integration tolerances of both are orders of magnitude below).
     twin = twin_replay(experiment)
-    dt = 1.0 / MOCAP_RATE
-    second = np.diff(twin.pose, 2, axis=0) / dt ** 2
-    bound = 2.0 * np.abs(second).max(axis=0) * dt ** 2 / 8.0 + 1e-6
     replayed = relative_displacements(twin, analysis.boundaries)[0]
-    assert np.all(np.abs(predicted - replayed) <= bound), (predicted, replayed, bound)
+    assert np.all(np.abs(predicted - replayed) <= interpolation_bound(twin)), (predicted, replayed)
+    # The live twin integrated the same samples (it queues them, none is lost when it falls behind
+    # real time), so its frames carry the same motion on its own 120 Hz grid: the same bound.
+    assert np.all(np.abs(predicted - measured) <= interpolation_bound(experiment.measured)), (
+        predicted, measured)
+
+
+def interpolation_bound(frames):
+    """Error bound of two linearly interpolated ends of 120 Hz frames: max|pose''| dt^2 / 8 each."""
+    dt = 1.0 / MOCAP_RATE
+    second = np.diff(frames.pose, 2, axis=0) / dt ** 2
+    return 2.0 * np.abs(second).max(axis=0) * dt ** 2 / 8.0 + 1e-6
 
 
 def twin_replay(experiment):

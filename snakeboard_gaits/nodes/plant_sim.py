@@ -6,9 +6,20 @@ stamp) advances the full Euler-Lagrange model of the VIS with the `twin.*` param
 once the node's clock has passed their capture stamp plus `twin.mocap.latency`, stamped with the
 capture time, with seeded Gaussian noise. ``~/reset`` restarts the twin at the identity pose, at
 rest, with the first sample stamped after the reset.
+
+Receiving and integrating are apart: the subscription (a callback group of its own) only queues
+the samples; the frame timer integrates the ones queued when it fires, publishing the released
+frames after each. A twin that falls behind real time (the full dynamics cost milliseconds per
+sample, more on a busy machine) thus catches up later instead of losing samples from a full DDS
+queue, which would coarsen its joint interpolation and change its motion; and it catches up in
+small steps, never in one burst of frames longer than measured_pose's queue. How far behind it is
+shows in the diagnostics.
 """
+from collections import deque
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -20,8 +31,8 @@ from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, J
                                            trigger_service)
 from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
 
-# The twin integrates every joint sample (a lost one is a coarser interpolation, many a restart) and
-# frames are released in bursts when the twin catches up: queues of about a second at the usual rates.
+# The twin integrates every joint sample (a lost one is a coarser interpolation, many a restart);
+# the node queues them itself, this depth only covers a single-threaded executor's catching up.
 TWIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
@@ -70,15 +81,20 @@ class PlantSim(Node):
     def __init__(self, node_name='plant_sim', **kwargs):
         super().__init__(node_name, **kwargs)
         self._twin = None
+        # (stamp_ns, r, rdot) received, not yet integrated; kept across resets, which make the
+        # samples stamped before them stale.
+        self._queue = deque()
         self.params = ValidatedParameters(self, self.PARAMETERS, self._apply)
         self._apply(self.params.values)
         self.rejections = Rejections(self.get_logger(), 'joint_states sample')
         self.frames_published = 0
+        self._behind_s = 0.0                 # node time minus the stamp of the latest integrated sample
         self._pose_pub = self.create_publisher(PoseStamped, 'measured_pose', TWIN_QOS)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, TWIN_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, TWIN_QOS,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         trigger_service(self, '~/reset', self._reset)
-        self._frame_timer = self.create_timer(1.0 / self.params['twin.mocap.rate'], self._publish_frames)
+        self._frame_timer = self.create_timer(1.0 / self.params['twin.mocap.rate'], self._on_frame_timer)
         self.create_timer(1.0, self._publish_diagnostics)
 
     def _apply(self, values):
@@ -98,11 +114,23 @@ class PlantSim(Node):
         return True, 'twin restarts at the identity pose, at rest'
 
     def _on_joint_states(self, msg):
+        """Queue a sample (cheap, runs beside the integration); malformed ones are refused here."""
         try:
-            stamp, r, rdot = joint_sample(msg, self.params['joint_names'])
+            self._queue.append(joint_sample(msg, self.params['joint_names']))
         except JointMessageError as error:
             self.rejections.add(str(error))
-            return
+
+    def _on_frame_timer(self):
+        """Integrate the samples queued by now (later ones wait for the next tick), oldest first."""
+        for _ in range(len(self._queue)):
+            self._integrate(*self._queue.popleft())
+            self._publish_frames()
+        self._publish_frames()              # frames released by the latency alone
+        if self._epoch_ns is not None:
+            now_s = (self.get_clock().now().nanoseconds - self._epoch_ns) * 1e-9
+            self._behind_s = now_s - self._twin.time
+
+    def _integrate(self, stamp, r, rdot):
         if self._reset_ns is not None and stamp < self._reset_ns:
             self.rejections.add('stale: stamped before the last restart of the twin')
             return
@@ -136,6 +164,7 @@ class PlantSim(Node):
         twin = self._twin
         values = {'frames_published': self.frames_published, 'restarts': twin.restarts,
                   'frames_dropped_in_gaps': twin.frames_dropped,
+                  'samples_queued': len(self._queue), 'behind_s': f'{self._behind_s:.4f}',
                   'last_rejection': self.rejections.last,
                   **{f'rejected: {k}': v for k, v in self.rejections.counts.items()}}
         started = self._epoch_ns is not None
