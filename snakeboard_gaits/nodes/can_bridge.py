@@ -24,7 +24,7 @@ from snakeboard_gaits.drives.bridge_core import BridgeCore, BridgeRunner, Setpoi
 from snakeboard_gaits.drives.config import DEFAULTS, BridgeConfig
 from snakeboard_gaits.drives.interface import DriveNotAnswering
 from snakeboard_gaits.nodes.common import (DIAGNOSTICS_QOS, JOINT_STATE_QOS, SETPOINT_QOS, Param,
-                                           diagnostic_status, run, trigger_service)
+                                           diagnostic_status, publish_diagnostics, run, trigger_service)
 
 DIAGNOSTICS_PERIOD = 0.5
 LEVEL_OF_STATE = {State.CLOSED: DiagnosticStatus.WARN, State.INACTIVE: DiagnosticStatus.OK,
@@ -171,20 +171,18 @@ class CanBridgeNode(LifecycleNode):
             self.runner = BridgeRunner(core)
             self.runner.start()
         snap = core.snapshot()
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
         values = {'state': snap.state.value, 'frames_per_s': f'{snap.frames_per_s:.0f}',
                   'bus_load_percent': f'{snap.bus_load_percent:.1f}', **snap.counters}
         if snap.events:
             values['last_event'] = snap.events[-1][1]
-        msg.status.append(diagnostic_status('can_bridge', LEVEL_OF_STATE[snap.state], snap.reason, values))
+        statuses = [diagnostic_status('can_bridge', LEVEL_OF_STATE[snap.state], snap.reason, values)]
         for drive in snap.drives:
             level = DiagnosticStatus.ERROR if drive.fault else DiagnosticStatus.OK
-            msg.status.append(diagnostic_status(
+            statuses.append(diagnostic_status(
                 f'can_bridge: {drive.joint}', level, drive.text or drive.state,
                 {'node_id': drive.node_id, 'state': drive.state, 'enabled': drive.enabled,
                  'error_code': f'0x{drive.error_code:X}', 'feedback_age_ms': f'{drive.feedback_age * 1e3:.1f}'}))
-        publisher.publish(msg)
+        publish_diagnostics(self, publisher, statuses)
 
 
 def main(args=None):

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -314,6 +314,13 @@ def trigger_service(node, name, action):
             node.get_logger().warning(response.message)
         return response
     return node.create_service(Trigger, name, handle)
+
+
+def publish_diagnostics(node, publisher, statuses):
+    """Publish ``statuses`` (DiagnosticStatus) as one DiagnosticArray stamped with ``node``'s clock."""
+    array = DiagnosticArray(status=list(statuses))
+    array.header.stamp = node.get_clock().now().to_msg()
+    publisher.publish(array)
 
 
 # --- main ----------------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, J
                                            MEASURED_POSE_QOS, PATH_QOS, POSE_QOS, JointMessageError, Param,
                                            Rejections, ValidatedParameters, build_model, diagnostic_status,
                                            finite_list, integer, joint_sample, non_negative, number, number_list,
-                                           positive, run, stamp_ns, trigger_service)
+                                           positive, publish_diagnostics, run, stamp_ns, trigger_service)
 
 INTERNAL_NAMES = ('rho', 'p',
                   'zeta_x', 'zeta_y', 'zeta_theta',
@@ -309,10 +309,8 @@ class Estimator(Node):
         if self._rejections.last and level == DiagnosticStatus.OK:
             level, message = DiagnosticStatus.WARN, f'rejected samples; last: {self._rejections.last}'
             self._rejections.last = ''
-        array = DiagnosticArray(status=[diagnostic_status(f'{self.get_name()}: prediction', level, message,
-                                                          values)])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics.publish(array)
+        publish_diagnostics(self, self._diagnostics,
+                            [diagnostic_status(f'{self.get_name()}: prediction', level, message, values)])
 
     def _to_stamp(self, t):
         stamp = PoseStamped().header.stamp

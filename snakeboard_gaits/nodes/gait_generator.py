@@ -15,8 +15,8 @@ from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, SetpointSche
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            SETPOINT_QOS, JointMessageError, Param, Rejections, ValidatedParameters,
                                            build_model, diagnostic_status, finite_list, integer,
-                                           match_joints, non_negative, number, number_list, positive, run,
-                                           trigger_service)
+                                           match_joints, non_negative, number, number_list, positive,
+                                           publish_diagnostics, run, trigger_service)
 
 GENERATOR_PARAMETERS = [
     Param('gait', 'KD_VS_1', 'Name of a gait of the library (ignored when phi1 and phi2 are set)'),
@@ -198,10 +198,8 @@ class GaitGenerator(Node):
             'last_event': self._last_event,
         }
         level = DiagnosticStatus.WARN if 'refused' in self._last_event else DiagnosticStatus.OK
-        array = DiagnosticArray(status=[diagnostic_status(f'{self.get_name()}: motion', level,
-                                                          values['phase'], values)])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics.publish(array)
+        publish_diagnostics(self, self._diagnostics,
+                            [diagnostic_status(f'{self.get_name()}: motion', level, values['phase'], values)])
 
     # --- time ------------------------------------------------------------------------------------
     def _now(self):

@@ -27,8 +27,8 @@ from sensor_msgs.msg import JointState
 from snakeboard_gaits.mechanics.se2 import yaw_to_quaternion
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JointMessageError,
                                            Param, Rejections, ValidatedParameters, diagnostic_status,
-                                           joint_sample, non_negative, number, positive, run,
-                                           trigger_service)
+                                           joint_sample, non_negative, number, positive, publish_diagnostics,
+                                           run, trigger_service)
 from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
 
 # The twin integrates every joint sample (a lost one is a coarser interpolation, many a restart);
@@ -172,10 +172,8 @@ class PlantSim(Node):
         if self.rejections.last:
             level, message = DiagnosticStatus.WARN, f'rejected samples; last: {self.rejections.last}'
             self.rejections.last = ''
-        array = DiagnosticArray(status=[diagnostic_status(f'{self.get_name()}: twin', level, message,
-                                                          values)])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics.publish(array)
+        publish_diagnostics(self, self._diagnostics,
+                            [diagnostic_status(f'{self.get_name()}: twin', level, message, values)])
 
     def close(self):
         """Nothing to release: the twin commands nothing."""
