@@ -18,6 +18,7 @@ from rclpy.utilities import remove_ros_args
 from std_srvs.srv import Trigger
 
 from snakeboard_gaits.config import model_from_parameters
+from snakeboard_gaits.drives.config import DEFAULTS as BRIDGE_DEFAULTS
 
 # Setpoints: only the newest matters, a stale one is worse than a lost one. Reliable, so that a
 # subscriber with the default (reliable) QoS matches.
@@ -197,8 +198,9 @@ def joint_name_list(value):
     return None
 
 
+# Joint names and limits default to the bridge's: every node of one robot starts from the same values.
 COMMON_PARAMETERS = [
-    Param('joint_names', ['front_joint', 'rear_joint'], 'Joint names of phi1 and phi2, in that order',
+    Param('joint_names', list(BRIDGE_DEFAULTS['joint_names']), 'Joint names of phi1 and phi2, in that order',
           joint_name_list, list),
     Param('system', 'vis', 'Model: vis (variable inertia snakeboard) or os (original snakeboard)',
           one_of('vis', 'os')),
@@ -211,9 +213,12 @@ COMMON_PARAMETERS = [
     Param('M', 1.0, 'OS board mass [kg]', positive, number),
     Param('Jr', 0.002, 'OS rotor inertia [kg m^2]', non_negative, number),
     Param('Jw', 0.0005, 'OS wheel-set inertia [kg m^2]', non_negative, number),
-    Param('limits.position', 2.4, 'Joint angle limit |phi_i| [rad]', positive, number),
-    Param('limits.velocity', 4.0, 'Joint velocity limit [rad/s]', positive, number),
-    Param('limits.acceleration', 40.0, 'Joint acceleration limit [rad/s^2]', positive, number),
+    Param('limits.position', BRIDGE_DEFAULTS['limits.position'], 'Joint angle limit |phi_i| [rad]', positive,
+          number),
+    Param('limits.velocity', BRIDGE_DEFAULTS['limits.velocity'], 'Joint velocity limit [rad/s]', positive,
+          number),
+    Param('limits.acceleration', BRIDGE_DEFAULTS['limits.acceleration'], 'Joint acceleration limit [rad/s^2]',
+          positive, number),
     Param('limits.singular_margin', 0.05,
           'Smallest allowed sine of the angle between the wheel constraints', positive, number),
 ]
