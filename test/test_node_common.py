@@ -9,7 +9,7 @@ from sensor_msgs.msg import JointState
 
 from snakeboard_gaits.mechanics.se2 import quaternion_to_yaw, yaw_to_quaternion
 from snakeboard_gaits.nodes.common import (JointMessageError, finite_list, integer, joint_name_list,
-                                           joint_sample, match_joints, number, one_of)
+                                           joint_sample, match_joints, ns_stamp, number, one_of, stamp_ns)
 
 NAMES = ['front_joint', 'rear_joint']
 
@@ -45,6 +45,12 @@ def test_unstamped_sample_is_refused_and_stamp_is_exact():
         joint_sample(msg, NAMES)
     msg.header.stamp.sec, msg.header.stamp.nanosec = 1_700_000_000, 123_456_789
     assert joint_sample(msg, NAMES)[0] == 1_700_000_000_123_456_789
+
+
+def test_nanoseconds_to_stamp_and_back_are_exact():
+    for ns in (0, 999_999_999, 1_000_000_000, 1_797_134_287_460_014_997):
+        stamp = ns_stamp(ns)
+        assert (stamp.sec, stamp.nanosec) == (ns // 10**9, ns % 10**9) and stamp_ns(stamp) == ns
 
 
 def test_parameter_checks():

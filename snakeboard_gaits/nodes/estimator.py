@@ -24,7 +24,7 @@ from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, J
                                            MEASURED_POSE_QOS, PATH_QOS, POSE_QOS, JointMessageError, Param,
                                            Rejections, ValidatedParameters, build_model, diagnostic_status,
                                            finite_list, integer, joint_sample, non_negative, number, number_list,
-                                           positive, publish_diagnostics, run, stamp_ns, trigger_service)
+                                           ns_stamp, positive, publish_diagnostics, run, stamp_ns, trigger_service)
 
 INTERNAL_NAMES = ('rho', 'p',
                   'zeta_x', 'zeta_y', 'zeta_theta',
@@ -271,7 +271,7 @@ class Estimator(Node):
             dx, dy, dtheta = xm - predicted[0], ym - predicted[1], float(wrap_angle(thm - predicted[2]))
             self._errors.add(dx, dy, dtheta)
             error = PoseStamped()
-            error.header.stamp.sec, error.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            error.header.stamp = ns_stamp(stamp)
             error.header.frame_id = self.params['odom_frame']
             error.pose.position.x, error.pose.position.y = dx, dy
             yaw_to_quaternion(dtheta, error.pose.orientation)
@@ -313,9 +313,7 @@ class Estimator(Node):
                             [diagnostic_status(f'{self.get_name()}: prediction', level, message, values)])
 
     def _to_stamp(self, t):
-        stamp = PoseStamped().header.stamp
-        stamp.sec, stamp.nanosec = divmod(self._epoch_ns + int(round(t * 1e9)), 1_000_000_000)
-        return stamp
+        return ns_stamp(self._epoch_ns + int(round(t * 1e9)))
 
     def close(self):
         """Nothing to release: the estimator commands nothing."""

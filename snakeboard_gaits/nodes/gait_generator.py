@@ -15,7 +15,7 @@ from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, SetpointSche
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS,
                                            SETPOINT_QOS, JointMessageError, Param, Rejections, ValidatedParameters,
                                            build_model, diagnostic_status, finite_list, integer,
-                                           match_joints, non_negative, number, number_list, positive,
+                                           match_joints, non_negative, ns_stamp, number, number_list, positive,
                                            publish_diagnostics, run, trigger_service)
 
 GENERATOR_PARAMETERS = [
@@ -178,7 +178,7 @@ class GaitGenerator(Node):
             return
         msg = JointState(name=list(self.params['joint_names']), position=setpoint.r.tolist(),
                          velocity=setpoint.rdot.tolist())
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now_ns, 1_000_000_000)
+        msg.header.stamp = ns_stamp(now_ns)
         self._publisher.publish(msg)
         self._published += 1
 

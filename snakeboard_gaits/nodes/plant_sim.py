@@ -27,8 +27,8 @@ from sensor_msgs.msg import JointState
 from snakeboard_gaits.mechanics.se2 import yaw_to_quaternion
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JointMessageError,
                                            Param, Rejections, ValidatedParameters, diagnostic_status,
-                                           joint_sample, non_negative, number, positive, publish_diagnostics,
-                                           run, trigger_service)
+                                           joint_sample, non_negative, ns_stamp, number, positive,
+                                           publish_diagnostics, run, trigger_service)
 from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
 
 # The twin integrates every joint sample (a lost one is a coarser interpolation, many a restart);
@@ -151,8 +151,7 @@ class PlantSim(Node):
         now = (self.get_clock().now().nanoseconds - self._epoch_ns) * 1e-9
         for frame in self._twin.pop_frames(now):
             msg = PoseStamped()
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
-                self._epoch_ns + int(round(frame.stamp * 1e9)), 1_000_000_000)
+            msg.header.stamp = ns_stamp(self._epoch_ns + int(round(frame.stamp * 1e9)))
             msg.header.frame_id = self.params['twin.frame_id']
             x, y, theta = (float(v) for v in frame.pose)
             msg.pose.position.x, msg.pose.position.y = x, y
