@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from snakeboard_gaits.gaits.base import SinusoidGait
-from snakeboard_gaits.plant import HermiteSegment, RejectedSample, Twin, vis_plant
+from snakeboard_gaits.plant import HermiteSegment, RejectedSample, Twin, os_plant, vis_plant
 
 ROBOT = dict(m=1.0, j=0.04, R=0.2, H=0.1, m0=1.0, j0=0.01)
 GAIT = SinusoidGait([[0.5, -0.2, 0.1], [0.3, 0.25, -0.15]], [[0.1, 0.3, 0.0], [-0.4, 0.0, 0.2]],
@@ -171,3 +171,29 @@ def test_a_singular_start_is_refused():
 def test_bad_configuration_is_refused(option, value):
     with pytest.raises(ValueError, match=option):
         Twin(vis_plant(), **{option: value})
+
+
+@pytest.mark.parametrize('plant', [vis_plant(**ROBOT), os_plant(M=1.0, H=0.5, Jr=0.1, Jw=0.05)],
+                         ids=['vis', 'os'])
+def test_compiled_cubic_stepper_matches_dop853(plant):
+    # Both boards' parts (point masses, rotors, wheels) through the compiled RK4 against solve_ivp at
+    # tight tolerances; RK4 at 2.5 ms steps is accurate to about 1e-10 over this 0.3 s segment.
+    segment = HermiteSegment(0.3, [0.2, -0.1], [1.5, -2.0], [0.5, -0.6], [-1.0, 0.5])
+    r0, rdot0, _ = segment(0.0)
+    velocity = plant.base_velocity_from_rest(np.concatenate((np.zeros(3), r0)), rdot0)
+    nodes = [0.0, 0.05, 0.1234, 0.3]
+    compiled = plant.integrate_cubic(segment.coeffs, nodes, np.zeros(3), velocity)
+    reference = plant.integrate(segment, (0.0, 0.3), np.zeros(3), velocity, t_eval=nodes[1:],
+                                rtol=1e-12, atol=1e-13).y.T
+    np.testing.assert_allclose(compiled, reference, atol=1e-9)
+    assert np.abs(compiled[-1, :3]).max() > 1e-3
+
+
+def test_a_singular_crossing_is_refused_and_changes_nothing():
+    # R = H: phi1 = -phi2 = pi/2 makes both wheel axes parallel; the joints run straight into it.
+    twin = Twin(vis_plant(R=1.0, H=1.0))
+    twin.add_joint_sample(0.0, [np.pi / 2 - 0.02, -np.pi / 2 + 0.02], [1.0, -1.0])
+    pose = twin.pose
+    with pytest.raises(RejectedSample, match='singular'):
+        twin.add_joint_sample(0.02, [np.pi / 2, -np.pi / 2], [1.0, -1.0])
+    assert twin.time == 0.0 and np.array_equal(twin.pose, pose)

@@ -9,8 +9,8 @@ rest, with the first sample stamped after the reset.
 
 Receiving and integrating are apart: the subscription (a callback group of its own) only queues
 the samples; the frame timer integrates the ones queued when it fires, publishing the released
-frames after each. A twin that falls behind real time (the full dynamics cost milliseconds per
-sample, more on a busy machine) thus catches up later instead of losing samples from a full DDS
+frames after each. A twin that falls behind real time (the whole simulated chain shares one
+interpreter on a busy machine) thus catches up later instead of losing samples from a full DDS
 queue, which would coarsen its joint interpolation and change its motion; and it catches up in
 small steps, never in one burst of frames longer than measured_pose's queue. How far behind it is
 shows in the diagnostics.
@@ -29,7 +29,7 @@ from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, J
                                            Param, Rejections, ValidatedParameters, diagnostic_status,
                                            joint_sample, non_negative, ns_stamp, number, positive,
                                            publish_diagnostics, run, trigger_service)
-from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant
+from snakeboard_gaits.plant import RejectedSample, Twin, vis_plant, warm_up
 
 # The twin integrates every joint sample (a lost one is a coarser interpolation, many a restart);
 # the node queues them itself, this depth only covers a single-threaded executor's catching up.
@@ -80,6 +80,7 @@ class PlantSim(Node):
 
     def __init__(self, node_name='plant_sim', **kwargs):
         super().__init__(node_name, **kwargs)
+        warm_up()
         self._twin = None
         # (stamp_ns, r, rdot) received, not yet integrated; kept across resets, which make the
         # samples stamped before them stale.

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from snakeboard_gaits.plant.stepper import rk4_segment
+
 # Below this sine of the angle between the two body-frame wheel constraints they no longer fix the
 # base velocity up to one free direction (the wheel axles coincide).
 SINGULAR_MARGIN = 1e-9
@@ -134,6 +136,9 @@ class FullModel:
         for rotor in self.rotors:
             row = np.concatenate(([0.0, 0.0, 1.0], np.asarray(rotor.coeffs, dtype=float)))
             self._rotor_mass += rotor.inertia * np.outer(row, row)
+        # The same parts as arrays, for the compiled stepper.
+        self._packed = (np.array(self._mass_points, dtype=float).reshape(-1, 5),
+                        np.array(self._wheel_points, dtype=float).reshape(-1, 6), self._rotor_mass)
 
     @staticmethod
     def _point_data(point):
@@ -298,6 +303,38 @@ class FullModel:
         if not solution.success:
             raise RuntimeError(f'full dynamics integration failed: {solution.message}')
         return solution
+
+    def integrate_cubic(self, coeffs, nodes, pose, base_velocity, max_step=1.0 / 400.0):
+        """Integrate the base, compiled RK4, while the joints follow a cubic polynomial.
+
+        Parameters
+        ----------
+        coeffs : array_like, shape (4, 2)
+            Joints r(t) = c0 + c1 t + c2 t^2 + c3 t^3 (t local to the segment).
+        nodes : array_like, shape (n,)
+            Ascending times [s]; the state is given at ``nodes[0]`` and returned at the others.
+        pose, base_velocity : array_like, shape (3,)
+            Global base state at ``nodes[0]``.
+        max_step : float
+            Longest RK4 step [s]; each interval between nodes takes equal steps.
+
+        Returns
+        -------
+        ndarray, shape (n - 1, 6)
+            (x, y, theta, xdot, ydot, thetadot) at ``nodes[1:]``.
+
+        Raises
+        ------
+        SingularConstraintError
+            Where the wheel constraints become dependent on the way.
+        """
+        state = np.concatenate((np.asarray(pose, float), np.asarray(base_velocity, float)))
+        states = rk4_segment(np.asarray(coeffs, float), np.asarray(nodes, float), state,
+                             float(max_step), *self._packed, SINGULAR_MARGIN)
+        if not np.all(np.isfinite(states)):
+            raise SingularConstraintError(f'wheel constraints dependent (margin < {SINGULAR_MARGIN:g}) '
+                                          f'between t = {nodes[0]:.6g} and {nodes[-1]:.6g} s')
+        return states
 
     def simulate(self, gait, cycles=1, samples_per_cycle=200, rtol=1e-11, atol=1e-12):
         """Run ``cycles`` periods of a gait from rest at the identity pose.

@@ -59,6 +59,7 @@ class HermiteSegment:
         # r(t) = r0 + v0 t + c2 t^2 + c3 t^3 (power form: one Horner pass per evaluation).
         self._c = (r0, v0, (3.0 * slope - 2.0 * v0 - v1) / duration,
                    (v0 + v1 - 2.0 * slope) / duration**2)
+        self.coeffs = np.array(self._c)          # (4, 2): what FullModel.integrate_cubic takes
 
     def __call__(self, t):
         c0, c1, c2, c3 = self._c
@@ -93,19 +94,19 @@ class Twin:
         Longest time between joint samples bridged by interpolation [s].
     pose0 : array_like, shape (3,)
         Global pose at the first sample.
-    rtol, atol : float
-        Integrator tolerances.
+    max_step : float
+        Longest integration step [s] (compiled RK4, error O(max_step^4)).
     """
 
     def __init__(self, plant, rate=120.0, latency=0.0, position_noise=0.0, angle_noise=0.0, seed=0,
-                 max_gap=0.1, pose0=(0.0, 0.0, 0.0), rtol=1e-10, atol=1e-12):
+                 max_gap=0.1, pose0=(0.0, 0.0, 0.0), max_step=1.0 / 400.0):
         self.plant = plant
         self.frame_period = 1.0 / _finite('rate', rate, positive=True)
         self.latency = _finite('latency', latency)
         self.noise_std = np.array([_finite('position_noise', position_noise)] * 2
                                   + [_finite('angle_noise', angle_noise)])
         self.max_gap = _finite('max_gap', max_gap, positive=True)
-        self.rtol, self.atol = rtol, atol
+        self.max_step = _finite('max_step', max_step, positive=True)
         self._rng = np.random.default_rng(seed)
         self._pose = np.array(pose0, dtype=float)
         if self._pose.shape != (3,) or not np.all(np.isfinite(self._pose)):
@@ -178,19 +179,18 @@ class Twin:
         last = int(np.floor((t - self._first_stamp) / self.frame_period + _GRID_TOLERANCE))
         captures = range(self._next_frame, last + 1)
         local = [min(self._capture_time(k) - t_last, duration) for k in captures]
-        t_eval = local if local and local[-1] == duration else local + [duration]
+        nodes = [0.0] + (local if local and local[-1] == duration else local + [duration])
         try:
-            solution = self.plant.integrate(
-                HermiteSegment(duration, r_last, rdot_last, r, rdot), (0.0, duration),
-                self._pose, self._velocity, t_eval=t_eval, rtol=self.rtol, atol=self.atol,
-                first_step=duration)    # one sample period is short: skip the step-size probe
+            states = self.plant.integrate_cubic(
+                HermiteSegment(duration, r_last, rdot_last, r, rdot).coeffs, nodes, self._pose,
+                self._velocity, max_step=self.max_step)
         except SingularConstraintError as error:
             raise RejectedSample(f'joint motion to t = {t!r} s crosses a singular configuration: '
                                  f'{error}') from error
-        for k, state in zip(captures, solution.y.T):
+        for k, state in zip(captures, states):
             self._emit(self._capture_time(k), state[:3])
         self._next_frame = last + 1
-        self._pose, self._velocity = solution.y[:3, -1].copy(), solution.y[3:, -1].copy()
+        self._pose, self._velocity = states[-1, :3].copy(), states[-1, 3:].copy()
         self._last = (t, r, rdot)
         return 'integrated'
 
