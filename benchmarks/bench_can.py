@@ -56,6 +56,16 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def wait_for(condition, timeout):
+    """Poll ``condition()`` until true (True) or ``timeout`` seconds passed (False)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
 def percentiles(values):
     if not values:
         return 'n/a'
@@ -152,17 +162,20 @@ def measure(protocol, rate, seconds, url, workdir):
     params.update({**bus, **{f'can.{k}': v for k, v in section.items() if not isinstance(v, dict)}})
     config = BridgeConfig.from_parameters(params)
     logs = tempfile.TemporaryFile()
+    probe = Probe(url, config)
     sim = subprocess.Popen([str(BIN / 'motor_sim'), '--config', str(path), '--status-period', '0'],
                            stdout=logs, stderr=subprocess.STDOUT)
-    bridge = subprocess.Popen([str(BIN / 'can_bridge_node'), '--ros-args', '--params-file', str(path),
-                               '-p', 'autostart:=true'], stdout=logs, stderr=subprocess.STDOUT)
-    probe = Probe(url, config)
+    bridge = None
     try:
-        deadline = time.monotonic() + 20
-        while not probe.states and time.monotonic() < deadline:
-            time.sleep(0.05)
-        if not probe.states:
-            return [f'{protocol} {rate} Hz: no joint_states within 20 s (bridge did not come up)']
+        # The bridge configures once at start-up: start it when the controllers are on the bus.
+        if not wait_for(lambda: probe.frames, 30.0):
+            return [f'{protocol} {rate} Hz: motor_sim sent nothing within 30 s']
+        bridge = subprocess.Popen([str(BIN / 'can_bridge_node'), '--ros-args', '--params-file', str(path),
+                                   '-p', 'autostart:=true'], stdout=logs, stderr=subprocess.STDOUT)
+        if not wait_for(lambda: probe.states, 30.0):
+            logs.seek(0)
+            return [f'{protocol} {rate} Hz: no joint_states within 30 s (bridge did not come up): '
+                    f'{logs.read().decode(errors="replace")[-2000:]}']
         published = []
         start = time.monotonic()
         cpu0 = {name: cpu_seconds(p.pid) for name, p in (('can_bridge_node', bridge), ('motor_sim', sim))}
@@ -204,8 +217,9 @@ def measure(protocol, rate, seconds, url, workdir):
     finally:
         probe.close()
         for process in (bridge, sim):
-            process.terminate()
-            process.wait(10)
+            if process is not None:
+                process.terminate()
+                process.wait(10)
 
 
 def main(args=None):
