@@ -1,7 +1,8 @@
 """The bridge's and the simulated controllers' configuration, from flat ROS-style parameters.
 
-config/robot.yaml holds them under ``/**: ros__parameters:``; nested keys become dotted names
-(``can.control_rate``), the names a ROS node declares. :data:`DEFAULTS` lists every name with its
+config/robot.yaml holds them under ``/**: ros__parameters:``: the protocol and the bus flat
+(``protocol``, ``can_interface``, ``can_channel``, ``can_bitrate``, ``can_node_ids``), the rest in
+sections whose nested keys become dotted names (``can.control_rate``), the names a ROS node declares. :data:`DEFAULTS` lists every name with its
 default and type; :func:`load_parameters` (the package's, from snakeboard_gaits.config) reads the
 YAML file for tools that are not ROS nodes.
 """
