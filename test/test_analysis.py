@@ -5,11 +5,11 @@ import pytest
 
 from snakeboard_gaits.analysis import model_from_config
 from snakeboard_gaits.analysis.analyze import analyze, cycle_boundaries
-from snakeboard_gaits.analysis.experiment import (PoseSeries, compose_batch, inverse_batch,
-                                                  load_experiment)
+from snakeboard_gaits.analysis.experiment import PoseSeries, load_experiment
 from snakeboard_gaits.analysis.prediction import predict
 from snakeboard_gaits.analysis.synthetic import write_experiment_bag
 from snakeboard_gaits.gaits.base import SinusoidGait
+from snakeboard_gaits.mechanics.se2 import compose, inverse
 from snakeboard_gaits.mechanics import simulate
 from snakeboard_gaits.tools import analyze_experiment
 
@@ -47,8 +47,8 @@ def test_offline_estimator_converges_to_the_spectral_simulation_at_fourth_order(
 def test_group_helpers_invert_and_compose():
     rng = np.random.default_rng(1)
     g, h = rng.normal(size=(2, 5, 3))
-    assert np.allclose(compose_batch(g, inverse_batch(g)), 0.0, atol=1e-12)
-    assert np.allclose(compose_batch(inverse_batch(g), compose_batch(g, h)), h)
+    assert np.allclose(compose(g, inverse(g)), 0.0, atol=1e-12)
+    assert np.allclose(compose(inverse(g), compose(g, h)), h)
 
 
 def test_gaps_longer_than_max_gap_are_not_integrated():
@@ -79,7 +79,7 @@ def synthetic_bag(tmp_path, world=(1.0, -2.0, 0.7), bias=0.01, rate=200.0, mocap
     exact = simulate(model, GAIT, cycles=cycles)
     t, r, rdot = sampled(GAIT, cycles, rate)
     t_mocap = np.arange(0.0, cycles * GAIT.period, 1.0 / mocap_rate)
-    measured = compose_batch(np.asarray(world), exact.at(t_mocap)['pose'])
+    measured = compose(np.asarray(world), exact.at(t_mocap)['pose'])
     path = write_experiment_bag(
         tmp_path / 'synthetic', (t, r, rdot), measured=(t_mocap, measured),
         setpoints=(t, r + bias), metadata={'gait': {'name': GAIT.name, 'period': GAIT.period,
@@ -95,7 +95,7 @@ def test_analysis_of_known_motion(tmp_path):
     result = analyze(experiment, model_from_config(ROBOT))
     assert len(result.boundaries) == 3      # the last cycle ends after the last mocap sample
     # The frame of each cycle's start makes the displacement independent of the world frame.
-    expected = [compose_batch(inverse_batch(exact.at([b])['pose'][0]), exact.at([b + 4.0])['pose'][0])
+    expected = [compose(inverse(exact.at([b])['pose'][0]), exact.at([b + 4.0])['pose'][0])
                 for b in result.boundaries[:-1]]
     assert np.allclose(result.measured_cycles, expected, atol=1e-6)
     # 200 Hz joint samples, fourth-order integration: the prediction error is far below 1e-8 m.

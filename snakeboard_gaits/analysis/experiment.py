@@ -4,6 +4,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from snakeboard_gaits.mechanics.se2 import compose, inverse, quaternion_to_yaw, wrap_angle
 from snakeboard_gaits.recording import read_bag, read_experiment_metadata
 
 DEFAULT_JOINT_NAMES = ('front_joint', 'rear_joint')
@@ -77,11 +78,6 @@ def _stamp_ns(entry):
     return ns if ns > 0 else entry.timestamp      # an unstamped message: the time of recording
 
 
-def yaw_of(q):
-    """Heading of a quaternion (x, y, z, w) about z [rad]."""
-    return np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
 def _joint_series(entries, names, t0_ns):
     t, r, rdot = [], [], []
     for entry in entries:
@@ -100,7 +96,7 @@ def _pose_series(entries, t0_ns):
     if not entries:
         return None
     t = np.array([(_stamp_ns(e) - t0_ns) * 1e-9 for e in entries])
-    pose = np.array([[e.msg.pose.position.x, e.msg.pose.position.y, yaw_of(e.msg.pose.orientation)]
+    pose = np.array([[e.msg.pose.position.x, e.msg.pose.position.y, quaternion_to_yaw(e.msg.pose.orientation)]
                      for e in entries])
     order = np.argsort(t, kind='stable')
     pose = pose[order]
@@ -144,20 +140,6 @@ def load_experiment(bag, joint_names=None):
         gait_start=None if start_ns is None else (start_ns - t0_ns) * 1e-9)
 
 
-def compose_batch(g, h):
-    """Group products g h of pose arrays (..., 3) on SE(2)."""
-    c, s = np.cos(g[..., 2]), np.sin(g[..., 2])
-    return np.stack([g[..., 0] + c * h[..., 0] - s * h[..., 1],
-                     g[..., 1] + s * h[..., 0] + c * h[..., 1], g[..., 2] + h[..., 2]], axis=-1)
-
-
-def inverse_batch(g):
-    """Group inverses of pose arrays (..., 3) on SE(2)."""
-    c, s = np.cos(g[..., 2]), np.sin(g[..., 2])
-    return np.stack([-c * g[..., 0] - s * g[..., 1], s * g[..., 0] - c * g[..., 1], -g[..., 2]],
-                    axis=-1)
-
-
 def align_at_start(predicted, measured, t_start):
     """Move ``predicted`` rigidly so that it coincides with ``measured`` at ``t_start``.
 
@@ -166,14 +148,14 @@ def align_at_start(predicted, measured, t_start):
     PoseSeries
         predicted poses expressed in the measurement frame.
     """
-    offset = compose_batch(measured.at(t_start), inverse_batch(predicted.at(t_start)))
-    return PoseSeries(predicted.t, compose_batch(offset, predicted.pose))
+    offset = compose(measured.at(t_start), inverse(predicted.at(t_start)))
+    return PoseSeries(predicted.t, compose(offset, predicted.pose))
 
 
 def relative_displacements(series, boundaries):
     """Displacement over each interval [b_k, b_k+1] in the frame at its start: (K, 3) (dx, dy, dtheta)."""
     poses = series.at(np.asarray(boundaries))
-    return compose_batch(inverse_batch(poses[:-1]), poses[1:])
+    return compose(inverse(poses[:-1]), poses[1:])
 
 
 def pose_errors(predicted, measured, t_from):
@@ -191,7 +173,7 @@ def pose_errors(predicted, measured, t_from):
         raise ValueError('no measured pose overlaps the prediction')
     delta = predicted.at(t) - measured.pose[keep]
     position = np.hypot(delta[:, 0], delta[:, 1])
-    heading = (delta[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
+    heading = wrap_angle(delta[:, 2])
     return {'t': t, 'position': position, 'heading': heading,
             'final_position': float(position[-1]), 'final_heading': float(heading[-1]),
             'rms_position': float(np.sqrt(np.mean(position ** 2))),
@@ -216,5 +198,5 @@ def joint_tracking(joints, setpoints):
             'max': np.max(np.abs(error), axis=0)}
 
 
-__all__ = ['Experiment', 'JointSeries', 'PoseSeries', 'align_at_start', 'compose_batch', 'inverse_batch',
-           'joint_tracking', 'load_experiment', 'pose_errors', 'relative_displacements', 'yaw_of']
+__all__ = ['Experiment', 'JointSeries', 'PoseSeries', 'align_at_start', 'joint_tracking',
+           'load_experiment', 'pose_errors', 'relative_displacements']

@@ -17,7 +17,7 @@ from scipy.optimize import least_squares
 
 from snakeboard_gaits.mechanics import make_model
 
-from .experiment import compose_batch
+from snakeboard_gaits.mechanics.se2 import compose
 from .prediction import DEFAULT_MAX_GAP, predict
 
 FITTED = ('j', 'm0', 'j0', 'offset1', 'offset2')
@@ -108,7 +108,7 @@ def identify(experiments, params, heading_length=None, max_gap=DEFAULT_MAX_GAP, 
             predicted = np.stack([np.interp(t_meas, prediction.t, prediction.pose[:, k])
                                   for k in range(3)], axis=-1)
             start = x[n_fit + 3 * e:n_fit + 3 * e + 3]
-            delta = compose_batch(start, predicted) - pose_meas
+            delta = compose(start, predicted) - pose_meas
             out.append(np.column_stack([delta[:, 0], delta[:, 1], length * delta[:, 2]]).ravel())
         return np.concatenate(out)
 

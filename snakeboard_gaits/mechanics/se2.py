@@ -38,17 +38,20 @@ def exp(xi, dt=1.0):
 
 
 def compose(g, h):
-    """Group product g h: pose ``h`` (given relative to ``g``) expressed in the frame ``g`` is given in."""
-    x, y, th = g
-    c, s = np.cos(th), np.sin(th)
-    return np.array([x + c * h[0] - s * h[1], y + s * h[0] + c * h[1], th + h[2]])
+    """Group product g h: pose ``h`` (given relative to ``g``) expressed in the frame ``g`` is given in.
+    Vectorised over poses (..., 3)."""
+    g, h = np.asarray(g, dtype=float), np.asarray(h, dtype=float)
+    c, s = np.cos(g[..., 2]), np.sin(g[..., 2])
+    return np.stack([g[..., 0] + c * h[..., 0] - s * h[..., 1],
+                     g[..., 1] + s * h[..., 0] + c * h[..., 1], g[..., 2] + h[..., 2]], axis=-1)
 
 
 def inverse(g):
-    """Group inverse: compose(g, inverse(g)) is the identity."""
-    x, y, th = g
-    c, s = np.cos(th), np.sin(th)
-    return np.array([-c * x - s * y, s * x - c * y, -th])
+    """Group inverse: compose(g, inverse(g)) is the identity. Vectorised over poses (..., 3)."""
+    g = np.asarray(g, dtype=float)
+    c, s = np.cos(g[..., 2]), np.sin(g[..., 2])
+    return np.stack([-c * g[..., 0] - s * g[..., 1], s * g[..., 0] - c * g[..., 1], -g[..., 2]],
+                    axis=-1)
 
 
 def wrap_angle(a):

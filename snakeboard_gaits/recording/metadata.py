@@ -3,11 +3,9 @@ import platform
 import sys
 from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
-from pathlib import Path
-
-import yaml
 
 import snakeboard_gaits
+from snakeboard_gaits.config import parameter_block
 
 
 def load_robot_config(path):
@@ -22,11 +20,7 @@ def load_robot_config(path):
     -------
     dict
     """
-    content = yaml.safe_load(Path(path).read_text())
-    try:
-        return dict(content['/**']['ros__parameters'])
-    except (TypeError, KeyError) as err:
-        raise ValueError(f'{path} has no "/**: ros__parameters:" section') from err
+    return dict(parameter_block(path))
 
 
 def _version_of(distribution):
