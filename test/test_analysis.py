@@ -3,7 +3,7 @@ per-cycle displacements, joint tracking, and analyze_experiment on bags written 
 import numpy as np
 import pytest
 
-from snakeboard_gaits.analysis import model_from_config
+from snakeboard_gaits.config import model_from_parameters
 from snakeboard_gaits.analysis.analyze import analyze, cycle_boundaries
 from snakeboard_gaits.analysis.experiment import PoseSeries, load_experiment
 from snakeboard_gaits.analysis.prediction import predict
@@ -27,7 +27,7 @@ def sampled(gait, cycles, rate):
 
 def test_offline_estimator_converges_to_the_spectral_simulation_at_fourth_order():
     # The middle link's mass makes beta nonzero: the rho equation's linear term is exercised too.
-    model = model_from_config(ROBOT)
+    model = model_from_parameters(ROBOT)
     exact = simulate(model, GAIT, cycles=2)
     errors = []
     for rate in (6.25, 12.5, 25.0):
@@ -52,7 +52,7 @@ def test_group_helpers_invert_and_compose():
 
 
 def test_gaps_longer_than_max_gap_are_not_integrated():
-    model = model_from_config(ROBOT)
+    model = model_from_parameters(ROBOT)
     t, r, rdot = sampled(GAIT, 1, 100.0)
     keep = (t < 1.0) | (t > 1.5)                     # half a second without joint states
     prediction = predict(model, t[keep], r[keep], rdot[keep], max_gap=0.1)
@@ -74,7 +74,7 @@ def test_cycle_boundaries_only_complete_cycles():
 def synthetic_bag(tmp_path, world=(1.0, -2.0, 0.7), bias=0.01, rate=200.0, mocap_rate=120.0):
     """A bag of known motion: joints of GAIT, mocap poses from the spectral simulation placed in a
     world frame at ``world``, setpoints that lead the joints by ``bias`` rad."""
-    model = model_from_config(ROBOT)
+    model = model_from_parameters(ROBOT)
     cycles = 3
     exact = simulate(model, GAIT, cycles=cycles)
     t, r, rdot = sampled(GAIT, cycles, rate)
@@ -92,7 +92,7 @@ def test_analysis_of_known_motion(tmp_path):
     world = np.array([1.0, -2.0, 0.7])
     bag, exact = synthetic_bag(tmp_path, world=world)
     experiment = load_experiment(bag)
-    result = analyze(experiment, model_from_config(ROBOT))
+    result = analyze(experiment, model_from_parameters(ROBOT))
     assert len(result.boundaries) == 3      # the last cycle ends after the last mocap sample
     # The frame of each cycle's start makes the displacement independent of the world frame.
     expected = [compose(inverse(exact.at([b])['pose'][0]), exact.at([b + 4.0])['pose'][0])

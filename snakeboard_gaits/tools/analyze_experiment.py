@@ -7,10 +7,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from snakeboard_gaits.analysis import model_from_config
 from snakeboard_gaits.analysis.analyze import analyze
 from snakeboard_gaits.analysis.experiment import load_experiment
 from snakeboard_gaits.analysis.report import write_report
+from snakeboard_gaits.config import model_from_parameters
 from snakeboard_gaits.recording import load_robot_config
 
 
@@ -50,7 +50,7 @@ def analyze_bag(bag, robot=None, period=None, start=None, out=None):
     robot = robot or experiment.metadata.get('robot')
     if not robot:
         raise ValueError(f'{bag}: no robot configuration stored with the bag; pass --robot')
-    model = model_from_config(robot)
+    model = model_from_parameters(robot)
     analysis = analyze(experiment, model, period=period, start=start)
     report = write_report(Path(bag).name, experiment, analysis, model.params,
                           out or Path(bag) / 'analysis')

@@ -16,11 +16,6 @@ from snakeboard_gaits.drives.config import BridgeConfig
 from snakeboard_gaits.drives.sim import FAULTS, SimControllers, SimRunner
 
 
-def default_config():
-    """The package's config/robot.yaml, as text (an argparse default)."""
-    return str(config_path())
-
-
 def parse_value(text):
     """An injected fault's value: an integer (0x.. allowed) or a float."""
     try:
@@ -48,7 +43,7 @@ def build_parser():
     parser = argparse.ArgumentParser(prog='motor_sim', description=__doc__.strip().splitlines()[0],
                                      epilog=f'fault kinds:\n{faults}',
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--config', default=default_config(), help='robot.yaml (default: %(default)s)')
+    parser.add_argument('--config', default=str(config_path()), help='robot.yaml (default: %(default)s)')
     parser.add_argument('--protocol', choices=('cia402', 'odrive'), help='override protocol')
     parser.add_argument('--interface', help='python-can interface (override can_interface)')
     parser.add_argument('--channel', help='python-can channel (override can_channel)')

@@ -24,10 +24,10 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from snakeboard_gaits.analysis import model_from_config
 from snakeboard_gaits.analysis.experiment import relative_displacements
+from snakeboard_gaits.config import config_path, load_parameters, model_from_parameters
 from snakeboard_gaits.drives.bridge_core import State
-from snakeboard_gaits.drives.config import BridgeConfig, load_parameters
+from snakeboard_gaits.drives.config import BridgeConfig
 from snakeboard_gaits.drives.sim import SimControllers, SimRunner
 from snakeboard_gaits.estimation import ReducedEstimator
 from snakeboard_gaits.mechanics import PARAMETERS
@@ -38,7 +38,6 @@ from snakeboard_gaits.nodes.plant_sim import PlantSim
 from snakeboard_gaits.nodes.recorder import Recorder
 from snakeboard_gaits.recording import experiment_metadata, load_robot_config
 from snakeboard_gaits.tools.analyze_experiment import analyze_bag
-from snakeboard_gaits.tools.motor_sim import default_config
 
 # Phases in which the gait generator is still entering or running the gait.
 MOVING_PHASES = ('ramp_in', 'gait', 'switch')
@@ -74,7 +73,7 @@ def build_parser():
     gait.add_argument('--ramp-time', type=float, help='blend into and out of the gait [s] '
                       '(default: the gait generator\'s, 2 s)')
     setup = parser.add_argument_group('robot and simulation')
-    setup.add_argument('--robot', default=default_config(), help='robot.yaml (default: %(default)s)')
+    setup.add_argument('--robot', default=str(config_path()), help='robot.yaml (default: %(default)s)')
     setup.add_argument('--twin', type=parse_assignment, action='append', default=[], metavar='NAME=VALUE',
                        help='digital-twin parameter, e.g. m0=1.0 or mocap.position_noise=0 (repeatable)')
     setup.add_argument('--twin-like-model', action='store_true',
@@ -241,7 +240,7 @@ class ExperimentRun:
     def _warm_up(self):
         """Compile the estimator's numba kernels now: compiling holds the interpreter for a second
         or more, which would starve the bridge's control thread once it runs."""
-        estimator = ReducedEstimator(model_from_config(self.robot))
+        estimator = ReducedEstimator(model_from_parameters(self.robot))
         for k in range(4):
             estimator.push(0.01 * k, [0.1 * k, 0.0], [1.0, 0.0])
         estimator.flush()
