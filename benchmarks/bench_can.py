@@ -104,7 +104,8 @@ class Probe:
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.executor = MultiThreadedExecutor(num_threads=2)
         self.executor.add_node(self.node)
-        threading.Thread(target=self.executor.spin, daemon=True).start()
+        self._spinner = threading.Thread(target=self.executor.spin, daemon=True)
+        self._spinner.start()
         self.bus = can.Bus(interface='remote', channel=url)
         self.frames = []
         self._stop = threading.Event()
@@ -144,6 +145,7 @@ class Probe:
         self._reader.join()
         self.bus.shutdown()
         self.executor.shutdown()
+        self._spinner.join(5.0)   # nothing may use the node while it is destroyed
         self.node.destroy_node()
 
 
