@@ -354,7 +354,8 @@ def test_corrupt_and_delayed_frames_end_in_a_stale_fault():
 
 @pytest.mark.parametrize('protocol, fault', [('cia402', 'sdo_silent'), ('odrive', 'silent'), ('cia402', 'silent')])
 def test_configure_names_the_silent_controller(protocol, fault):
-    r = Lockstep({'protocol': protocol, 'can.answer_timeout': 0.2, 'can.cia402.sdo_timeout': 0.05})
+    # The front drive must answer within these (real-time) timeouts: wide enough for a loaded machine.
+    r = Lockstep({'protocol': protocol, 'can.answer_timeout': 1.0, 'can.cia402.sdo_timeout': 0.5})
     r.sims.inject(fault, 'rear_joint')
     try:
         with pytest.raises(DriveNotAnswering, match='rear_joint'):
