@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
@@ -89,7 +89,10 @@ class RosHarness:
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, context=self.context)
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        # One thread: with rclpy 7.1.6 a MultiThreadedExecutor serving a reliable publisher and its
+        # subscriber in the same process was seen to busy-wait holding the GIL, starving the
+        # publisher's timer to ~3 ticks/s (a 200 Hz timer, measured); a single thread runs at rate.
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()

@@ -1,6 +1,6 @@
 """run_experiment: run a gait on the simulated robot (or the real one), record it, compare, report.
 
-By default everything runs in this one process with one MultiThreadedExecutor and needs no hardware:
+By default everything runs in this one process with one executor and needs no hardware:
 gait generator, CAN bridge on a python-can ``virtual`` bus with both simulated controllers, the
 estimator, the digital twin (full dynamics, motion capture) and the recorder. The gait runs for
 --cycles cycles; then the bag is closed, analysed (analyze_experiment) and a summary printed.
@@ -19,7 +19,7 @@ import can
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -265,7 +265,9 @@ class ExperimentRun:
         self._warm_up()
         if not self.args.real_robot:
             self._start_simulated_controllers()
-        self.executor = MultiThreadedExecutor(num_threads=2)
+        # One thread: rclpy 7.1.6's MultiThreadedExecutor busy-waits with a reliable publisher and its
+        # subscriber in one process, starving the timers (see test/ros_helpers.py).
+        self.executor = SingleThreadedExecutor()
         for node in self.nodes:
             self.executor.add_node(node)
         # Spinning until a future completes lets close() end the spin before the executor shuts down.
