@@ -127,6 +127,10 @@ class SetpointStream:
 
 
 @pytest.mark.parametrize('protocol', ['cia402', 'odrive'])
+# Known flaky, cause not found yet: about one run in twenty the second bridge answers but the drives
+# never report enabled again (seen on a loaded machine and once in CI). Rerun rather than hide it:
+# a rerun is reported in the summary.
+@pytest.mark.flaky(reruns=2, reruns_delay=1)
 def test_bridge_and_motor_sim_in_separate_processes(protocol, remote_server, tmp_path, harness):  # noqa: F811
     run_end_to_end(protocol, 'remote', remote_server, tmp_path, harness)
 
