@@ -1,6 +1,7 @@
 """run_experiment end to end on the simulated robot: for several named gaits the twin moves in the
 gait's claimed direction, and with the twin's parameters equal to the estimator's the prediction
-agrees with the measurement within a bound that follows from the sample rates."""
+agrees with the measurement within a bound that follows from the sample rates; on the wall clock
+(the bridge's real-time thread) and on simulated time (the bridge and the controllers in lockstep)."""
 import subprocess
 import sys
 
@@ -18,6 +19,9 @@ from snakeboard_gaits.tools.analyze_experiment import analyze_bag
 GAITS = {'KD_VS_1': 2.5, 'KD_VS_2': 4.0, 'KD_VS_3': 3.5}
 AXIS = {'x': 0, 'y': 1, 'theta': 2}
 MOCAP_RATE = 120.0
+FEEDBACK_RATE = 50.0
+# Every gait on simulated time; KD_VS_1 also on the wall clock.
+CASES = [('KD_VS_1', 'wall'), ('KD_VS_1', 'sim'), ('KD_VS_2', 'sim'), ('KD_VS_3', 'sim')]
 
 
 def run(tmp_path, gait, *extra):
@@ -25,20 +29,24 @@ def run(tmp_path, gait, *extra):
     result = subprocess.run(
         [sys.executable, '-m', 'snakeboard_gaits.tools.run_experiment', '--gait', gait,
          '--period', str(GAITS.get(gait, 2.5)),
-         '--cycles', '1', '--ramp-time', '0.5', '--feedback-rate', '50', '-o', str(bag), *extra],
+         '--cycles', '1', '--ramp-time', '0.5', '--feedback-rate', str(FEEDBACK_RATE), '-o', str(bag), *extra],
         capture_output=True, text=True, timeout=240)
     return bag, result
 
 
-@pytest.mark.parametrize('gait', GAITS)
-def test_chain_moves_the_twin_as_claimed_and_prediction_matches(tmp_path, gait):
+@pytest.mark.parametrize('gait, clock', CASES)
+def test_chain_moves_the_twin_as_claimed_and_prediction_matches(tmp_path, gait, clock):
     bag, result = run(tmp_path, gait, '--twin-like-model', '--twin', 'mocap.position_noise=0',
-                      '--twin', 'mocap.angle_noise=0')
+                      '--twin', 'mocap.angle_noise=0', *(['--use-sim-time'] if clock == 'sim' else []))
     assert result.returncode == 0, result.stderr[-3000:]
     for row in ('commanded gait', 'predicted displacement', 'measured displacement', 'difference',
                 'joint tracking', 'bag', 'report and plots'):
         assert row in result.stdout
+    assert ('simulated time' in result.stdout) == (clock == 'sim')
     experiment, analysis, _ = analyze_bag(bag)
+    if clock == 'sim':
+        # On simulated time the joint states come exactly on their grid: no stall, no jitter.
+        assert np.allclose(np.diff(experiment.joints.t), 1.0 / FEEDBACK_RATE, rtol=0, atol=1e-9)
     assert len(analysis.boundaries) == 2 and not analysis.prediction.rejected
     measured = relative_displacements(experiment.measured, analysis.boundaries)[0]
     predicted = relative_displacements(analysis.predicted, analysis.boundaries)[0]
@@ -100,6 +108,11 @@ def test_bad_options_are_refused_before_anything_moves(tmp_path):
     result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.run_experiment', '--real-robot'],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and '--can-interface' in result.stderr
+    for options, why in ((['--real-robot', '--can-interface', 'socketcan', '--can-channel', 'can0', '--use-sim-time'],
+                          'real time'), (['--use-sim-time', '--real-time-factor', '-1'], '>= 0')):
+        result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.tools.run_experiment', *options],
+                                capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2 and why in result.stderr, result.stderr
     bag, result = run(tmp_path, 'NO_SUCH_GAIT')
     assert result.returncode == 1 and 'NO_SUCH_GAIT' in result.stderr
     assert not bag.exists()

@@ -14,6 +14,7 @@ in its own thread (:class:`BridgeRunner`); ROS callbacks only hand values over.
 - SIGINT / SIGTERM: both drives are disabled before the process exits.
 """
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
@@ -35,13 +36,27 @@ LEVEL_OF_STATE = {State.CLOSED: DiagnosticStatus.WARN, State.INACTIVE: Diagnosti
 
 
 class CanBridgeNode(LifecycleNode):
-    """Lifecycle node bridging joint setpoints to the CiA 402 or ODrive controllers on CAN."""
+    """Lifecycle node bridging joint setpoints to the CiA 402 or ODrive controllers on CAN.
+
+    Parameters
+    ----------
+    core_clock : callable
+        Monotonic time [s] of the bridge core: the wall clock on the robot, the simulation's clock
+        when a simulation steps the loop.
+    loop : callable
+        ``loop(core)`` -> the object that runs the core's loop (``start``, ``stop``, ``is_alive``):
+        :class:`BridgeRunner`'s real-time thread, or a simulation's
+        :class:`~snakeboard_gaits.drives.sim.lockstep.SteppedLoop`.
+    **kwargs
+        Passed to :class:`rclpy.lifecycle.LifecycleNode`.
+    """
 
     PARAMETERS = [Param('autostart', False, 'configure and activate at start-up (simulated robot)')] + [
         Param(name, default, 'see config/robot.yaml') for name, default in DEFAULTS.items()]
 
-    def __init__(self, **kwargs):
+    def __init__(self, core_clock=time.monotonic, loop=BridgeRunner, **kwargs):
         super().__init__('can_bridge', **kwargs)
+        self._core_clock, self._loop = core_clock, loop
         for param in self.PARAMETERS:
             self.declare_parameter(param.name, param.default,
                                    ParameterDescriptor(description=param.description, dynamic_typing=True))
@@ -67,13 +82,13 @@ class CanBridgeNode(LifecycleNode):
         except (ValueError, TypeError) as error:
             self.get_logger().error(f'configuration refused: {error}')
             return TransitionCallbackReturn.FAILURE
-        core = BridgeCore(config)
+        core = BridgeCore(config, self._core_clock)
         try:
             core.open()
         except Exception as error:  # noqa: BLE001 - python-can backends raise many types
             self.get_logger().error(f'cannot open CAN bus {config.bus}: {error}')
             return TransitionCallbackReturn.FAILURE
-        runner = BridgeRunner(core)
+        runner = self._loop(core)
         runner.start()
         try:
             core.configure_drives()
@@ -168,7 +183,7 @@ class CanBridgeNode(LifecycleNode):
             return
         if self.runner is not None and not self.runner.is_alive():
             core.bus_failed('the bridge loop thread died; restarting it')
-            self.runner = BridgeRunner(core)
+            self.runner = self._loop(core)
             self.runner.start()
         snap = core.snapshot()
         values = {'state': snap.state.value, 'frames_per_s': f'{snap.frames_per_s:.0f}',

@@ -4,6 +4,9 @@ By default everything runs in this one process with one executor and needs no ha
 gait generator, CAN bridge on a python-can ``virtual`` bus with both simulated controllers, the
 estimator, the digital twin (full dynamics, motion capture) and the recorder. The gait runs for
 --cycles cycles; then the bag is closed, analysed (analyze_experiment) and a summary printed.
+By default the simulation keeps real time (the bridge's control thread, as on the robot); with
+--use-sim-time it runs on a simulated clock: the bridge and the controllers step in lockstep, /clock
+comes from this process, and the chain runs as fast as the machine allows (--real-time-factor).
 With --real-robot the bridge opens --can-interface/--can-channel instead and no simulation starts.
 """
 import argparse
@@ -19,16 +22,16 @@ import can
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 
 from snakeboard_gaits.analysis.experiment import relative_displacements
 from snakeboard_gaits.config import config_path, load_parameters, model_from_parameters
 from snakeboard_gaits.drives.bridge_core import State
 from snakeboard_gaits.drives.config import BridgeConfig
 from snakeboard_gaits.drives.sim import SimControllers, SimRunner
+from snakeboard_gaits.drives.sim.lockstep import CONFIGURE_MARGINS, SimClock, SteppedLoop
 from snakeboard_gaits.estimation import ReducedEstimator
 from snakeboard_gaits.mechanics import PARAMETERS
 from snakeboard_gaits.nodes.can_bridge import CanBridgeNode
@@ -36,6 +39,7 @@ from snakeboard_gaits.nodes.estimator import Estimator
 from snakeboard_gaits.nodes.gait_generator import GaitGenerator, load_gait
 from snakeboard_gaits.nodes.plant_sim import PlantSim
 from snakeboard_gaits.nodes.recorder import Recorder
+from snakeboard_gaits.nodes.sim_time import SimulatedTime, WallTime
 from snakeboard_gaits.recording import experiment_metadata, load_robot_config
 from snakeboard_gaits.tools.analyze_experiment import analyze_bag
 
@@ -87,7 +91,11 @@ def build_parser():
     setup.add_argument('--can-channel', help='python-can channel for --real-robot (e.g. can0)')
     setup.add_argument('--can-bitrate', type=int, help='CAN bit rate [bit/s]')
     setup.add_argument('--use-sim-time', action='store_true',
-                       help='nodes take time from /clock, published here from the wall clock')
+                       help='simulated robot on a simulated clock: the nodes take /clock from this process, '
+                            'the CAN bridge and the controllers step in lockstep')
+    setup.add_argument('--real-time-factor', type=float, default=0.0,
+                       help='with --use-sim-time: simulated seconds per wall second at most '
+                            '(default 0: as fast as possible)')
     out = parser.add_argument_group('output')
     out.add_argument('-o', '--output', help='bag directory (default experiments/<gait>_<UTC time>)')
     out.add_argument('--no-analysis', action='store_true', help='record only; no report or plots')
@@ -120,31 +128,8 @@ class GaitMonitor:
                 self.finished.set()
 
 
-class ClockPublisher:
-    """Publishes /clock from the wall clock (for --use-sim-time) at 1 kHz."""
-
-    def __init__(self, node):
-        from rosgraph_msgs.msg import Clock
-        self._msg = Clock()
-        self._publisher = node.create_publisher(Clock, '/clock', 10)
-        node.create_timer(0.001, self._tick)
-        self._tick()
-
-    def _tick(self):
-        self._msg.clock.sec, self._msg.clock.nanosec = divmod(time.time_ns(), 1_000_000_000)
-        self._publisher.publish(self._msg)
-
-
 def _interrupt(signum, frame):
     raise KeyboardInterrupt(f'signal {signum}')
-
-
-def _wait(predicate, timeout, what):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
-        time.sleep(0.02)
 
 
 class ExperimentRun:
@@ -161,13 +146,12 @@ class ExperimentRun:
         self.robot = load_robot_config(args.robot)
         self.bag = Path(args.output or 'experiments/' + datetime.now(timezone.utc).strftime(
             f'{args.gait if not args.phi1 else "user"}_%Y%m%d_%H%M%S'))
-        self.nodes, self.sim_runner, self.executor, self.spinner = [], None, None, None
-        self._done = Future()
+        self.nodes, self.sims, self.sim_runner, self.loop, self.time = [], None, None, None, None
+        self.elapsed = None                 # (wall, simulated) seconds of a --use-sim-time run
         self.bus_params = self._bus_parameters()
         common = [Parameter('use_sim_time', value=True)] if args.use_sim_time else []
         self.control = rclpy.create_node('run_experiment', parameter_overrides=common)
         self.monitor = GaitMonitor(self.control)
-        self.clock = ClockPublisher(self.control) if args.use_sim_time else None
         generator_params = [Parameter('gait', value=args.gait), Parameter('cycles', value=args.cycles),
                             Parameter('period', value=args.period),
                             Parameter('amplitude_scale', value=args.amplitude_scale),
@@ -179,9 +163,16 @@ class ExperimentRun:
                                  Parameter('expression_period', value=args.expression_period)]
         self.generator = GaitGenerator(parameter_overrides=common + generator_params)
         self.gait = load_gait(self.generator.params.values)
-        self.bridge = CanBridgeNode(parameter_overrides=common + [
-            Parameter(name, value=value) for name, value in self.bus_params.items()])
-        stall = [] if args.real_robot else [Parameter('max_gap', value=SIM_STALL)]
+        bus_overrides = common + [Parameter(name, value=value) for name, value in self.bus_params.items()]
+        self.sim_clock = SimClock() if args.use_sim_time else None
+        if not args.real_robot:
+            self._make_simulated_controllers()
+        if args.use_sim_time:
+            self.bridge = CanBridgeNode(core_clock=self.sim_clock, loop=self._stepped_loop,
+                                        parameter_overrides=bus_overrides)
+        else:
+            self.bridge = CanBridgeNode(parameter_overrides=bus_overrides)
+        stall = [] if args.real_robot or args.use_sim_time else [Parameter('max_gap', value=SIM_STALL)]
         self.estimator = Estimator(parameter_overrides=common + stall)
         self.twin = None if args.real_robot else PlantSim(parameter_overrides=common + self._twin_overrides())
         self.recorder = Recorder(metadata=self._metadata(), parameter_overrides=common + [
@@ -196,12 +187,18 @@ class ExperimentRun:
                       'can_bitrate': args.can_bitrate, 'can.feedback_rate': args.feedback_rate}
             return {name: value for name, value in chosen.items() if value is not None}
         # A channel of this run's own: python-can's virtual bus connects only this process's threads.
+        channel = {'can_interface': 'virtual', 'can_channel': f'run_experiment_{id(self)}'}
+        if args.feedback_rate is not None:
+            channel['can.feedback_rate'] = args.feedback_rate
+        if args.use_sim_time:
+            # In lockstep nothing stalls: the robot's own timeouts, but for configuring, which
+            # waits for the answers in real time.
+            return {**CONFIGURE_MARGINS, **channel}
         # The simulated controllers share this interpreter with every node, so a busy moment delays
         # their feedback by tens of milliseconds: the simulation allows SIM_STALL before it holds or
         # faults (the robot keeps robot.yaml's tighter values).
         periods = int(round(SIM_STALL * float(self.robot.get('can', {}).get('control_rate', 200.0))))
-        sim = {'can_interface': 'virtual', 'can_channel': f'run_experiment_{id(self)}',
-               'can.feedback_timeout_periods': periods, 'can.command_hold_periods': periods,
+        sim = {**channel, 'can.feedback_timeout_periods': periods, 'can.command_hold_periods': periods,
                'can.command_disable_periods': 5 * periods, 'can.drive_heartbeat_timeout': SIM_STALL,
                # the bridge declares a drive lost after three of its heartbeat periods
                'can.cia402.drive_heartbeat_period': SIM_STALL / 3,
@@ -209,12 +206,13 @@ class ExperimentRun:
                # configuration answers (SDO) and enabling, likewise
                'can.cia402.sdo_timeout': SIM_STALL, 'can.answer_timeout': 5 * SIM_STALL,
                'can.enable_timeout': 5 * SIM_STALL}
-        return sim if args.feedback_rate is None else {**sim, 'can.feedback_rate': args.feedback_rate}
+        return sim
 
     def _twin_overrides(self):
         values = {f'twin.{name}': float(self.robot[name]) for name in PARAMETERS['vis']
                   if self.args.twin_like_model and name in self.robot}
-        values['twin.max_gap'] = SIM_STALL
+        if not self.args.use_sim_time:
+            values['twin.max_gap'] = SIM_STALL
         values.update({f'twin.{name}': value for name, value in self.args.twin})
         return [Parameter(name, value=int(value) if name == 'twin.mocap.seed' else value)
                 for name, value in values.items()]
@@ -230,12 +228,22 @@ class ExperimentRun:
                                    bus={**self.bus_params, 'simulated': not self.args.real_robot},
                                    use_sim_time=self.args.use_sim_time)
 
-    def _start_simulated_controllers(self):
+    def _make_simulated_controllers(self):
         params = {**load_parameters(self.args.robot), **self.bus_params}
         config = BridgeConfig.from_parameters(params)
         self.sim_bus = can.Bus(interface='virtual', channel=params['can_channel'])
-        self.sim_runner = SimRunner(SimControllers(config, self.sim_bus))
-        self.sim_runner.start()
+        self.sims = SimControllers(config, self.sim_bus, self.sim_clock or time.monotonic)
+
+    def _stepped_loop(self, core):
+        """The bridge's loop on simulated time (CanBridgeNode's ``loop``), stepped with the controllers."""
+        self.loop = SteppedLoop(core, self.sims, self.sim_clock)
+        return self.loop
+
+    def _step(self):
+        """One simulated control period (nothing moves before the bridge has its loop)."""
+        if self.loop is None:
+            raise RuntimeError('the simulation steps only once the CAN bridge is configured')
+        self.loop.period()
 
     def _warm_up(self):
         """Compile the estimator's numba kernels now: compiling holds the interpreter for a second
@@ -249,8 +257,8 @@ class ExperimentRun:
         """Wait until the drives hold position; one recovery if a start-up stall faulted them."""
         for attempt in range(2):
             try:
-                _wait(lambda: self.bridge.core.snapshot().state in (State.ACTIVE, State.FAULT), 5.0,
-                      'the CAN bridge to enable the drives')
+                self.time.until(lambda: self.bridge.core.snapshot().state in (State.ACTIVE, State.FAULT), 5.0,
+                                'the CAN bridge to enable the drives')
             except TimeoutError:
                 break
             if self.bridge.core.snapshot().state == State.ACTIVE:
@@ -263,17 +271,14 @@ class ExperimentRun:
     def run(self):
         """Bring the chain up, run the gait to its end, close the bag; returns the bag path."""
         self._warm_up()
-        if not self.args.real_robot:
-            self._start_simulated_controllers()
-        # One thread: rclpy 7.1.6's MultiThreadedExecutor busy-waits with a reliable publisher and its
-        # subscriber in one process, starving the timers (see test/ros_helpers.py).
-        self.executor = SingleThreadedExecutor()
-        for node in self.nodes:
-            self.executor.add_node(node)
-        # Spinning until a future completes lets close() end the spin before the executor shuts down.
-        self.spinner = threading.Thread(target=self.executor.spin_until_future_complete,
-                                        args=(self._done,), daemon=True)
-        self.spinner.start()
+        if self.args.use_sim_time:
+            self.time = SimulatedTime(self.nodes, self.sim_clock, self._step, self.args.real_time_factor)
+        else:
+            self.time = WallTime(self.nodes)
+            if self.sims is not None:
+                self.sim_runner = SimRunner(self.sims)
+                self.sim_runner.start()
+        self.time.start()
         self.bridge.trigger_configure()
         if self.bridge.core is None:
             raise RuntimeError('the CAN bridge did not configure (see its log): no motion')
@@ -281,25 +286,29 @@ class ExperimentRun:
         self._wait_for_active_bridge()
         expected = {'/joint_states', '/joint_setpoints', '/predicted_pose'} | (
             set() if self.twin is None else {'/measured_pose'})
-        _wait(lambda: not expected.intersection(self.recorder.pending_topics), 10.0,
-              'the recorder to subscribe to ' + ', '.join(sorted(expected)))
-        _wait(lambda: self.recorder.message_counts.get('/joint_states', 0) > 0, 10.0,
-              'joint states from the bridge')
+        self.time.until(lambda: not expected.intersection(self.recorder.pending_topics), 10.0,
+                        'the recorder to subscribe to ' + ', '.join(sorted(expected)))
+        self.time.until(lambda: self.recorder.message_counts.get('/joint_states', 0) > 0, 10.0,
+                        'joint states from the bridge')
         self._wait_for_active_bridge()          # again: the recorder's start-up may have stalled it
         ok, message = self.generator.start()
         print(f'run_experiment: {message}', flush=True)
         if not ok:
             raise RuntimeError(f'the gait did not start: {message}')
         duration = self.args.cycles * self.gait.period + 4.0 * self.generator.params['ramp_time'] + 5.0
-        if not self.monitor.finished.wait(min(duration, self.args.timeout)):
+        try:
+            self.time.until(self.monitor.finished.is_set, min(duration, self.args.timeout), 'the gait to end')
+        except TimeoutError:
             self.generator.stop()
-            raise TimeoutError('the gait did not finish in time; stopped it (ramping home)')
+            raise TimeoutError('the gait did not finish in time; stopped it (ramping home)') from None
         # The ramp home; then the estimator and the twin, which may lag on a busy machine, catch up.
-        time.sleep(self.generator.params['ramp_time'])
+        self.time.sleep(self.generator.params['ramp_time'])
         end = self.generator.get_clock().now().nanoseconds
         topics = ['/predicted_pose'] + ([] if self.twin is None else ['/measured_pose'])
-        _wait(lambda: all(self.recorder.latest_stamp.get(topic, 0) >= end for topic in topics), 60.0,
-              'the estimator\'s and the twin\'s outputs up to the end of the motion in the bag')
+        self.time.until(lambda: all(self.recorder.latest_stamp.get(topic, 0) >= end for topic in topics), 60.0,
+                        'the estimator\'s and the twin\'s outputs up to the end of the motion in the bag')
+        if self.args.use_sim_time:
+            self.elapsed = self.time.elapsed()
         return self.bag
 
     def close(self):
@@ -307,15 +316,13 @@ class ExperimentRun:
 
         The spin ends first (milliseconds; the bridge's own thread holds the drives meanwhile) so that
         no callback runs on a publisher or timer being destroyed."""
-        if self.executor is not None:
-            self._done.set_result(True)
-            self.spinner.join(timeout=10.0)
+        if self.time is not None:
+            self.time.close()
         self.bridge.close()
-        if self.executor is not None:
-            self.executor.shutdown()
         self.recorder.close()
         if self.sim_runner is not None:
             self.sim_runner.stop()
+        if self.sims is not None:
             self.sim_bus.shutdown()
         for node in self.nodes:
             node.destroy_node()
@@ -345,6 +352,10 @@ def summary(run, experiment, analysis, report):
         rms, worst = analysis.tracking['rms'], analysis.tracking['max']
         rows.append(('joint tracking RMS (max)', f'front {rms[0]:.4f} ({worst[0]:.4f}) rad, '
                                                   f'rear {rms[1]:.4f} ({worst[1]:.4f}) rad'))
+    if run.elapsed is not None:
+        wall, simulated = run.elapsed
+        rows.append(('simulated time', f'{simulated:.1f} s in {wall:.1f} s of wall time '
+                                       f'({simulated / wall:.2f} x real time)'))
     rows += [('bag', str(run.bag)), ('report and plots', str(report.parent))]
     width = max(len(name) for name, _ in rows)
     return '\n'.join(f'{name:<{width}}  {value}' for name, value in rows)
@@ -355,6 +366,13 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     if args.real_robot and not (args.can_interface and args.can_channel):
         print('run_experiment: --real-robot needs --can-interface and --can-channel', file=sys.stderr)
+        return 2
+    if args.real_robot and args.use_sim_time:
+        print('run_experiment: --use-sim-time simulates the robot; the real one keeps real time',
+              file=sys.stderr)
+        return 2
+    if not args.real_time_factor >= 0.0:
+        print(f'run_experiment: --real-time-factor must be >= 0, got {args.real_time_factor}', file=sys.stderr)
         return 2
     if not Path(args.robot).is_file():
         print(f'run_experiment: no robot file {args.robot}', file=sys.stderr)

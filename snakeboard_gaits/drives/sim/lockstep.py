@@ -1,7 +1,9 @@
-"""Bridge core and simulated controllers in lockstep on one virtual bus, on a simulated clock.
+"""The bridge core and the simulated controllers stepped together on a simulated clock.
 
-Deterministic (python-can's ``virtual`` bus delivers within the sending call), so tests can count
-control periods exactly and a recorded trace replays frame for frame.
+:class:`SteppedLoop` stands in for the bridge's real-time thread when a simulation owns the time
+(``run_experiment --use-sim-time``); :class:`Lockstep` adds its own virtual bus, an observer and
+setpoints for the tests. Deterministic (python-can's ``virtual`` bus delivers within the sending
+call), so tests can count control periods exactly and a recorded trace replays frame for frame.
 """
 import itertools
 import threading
@@ -40,8 +42,77 @@ class SimClock:
         return self.now
 
 
-class Lockstep:
-    """A bridge core, both simulated controllers and an observer bus, stepped together.
+class SteppedLoop:
+    """A bridge core's loop and the simulated controllers, moved one control period per :meth:`period`.
+
+    It has the interface of :class:`~snakeboard_gaits.drives.bridge_core.BridgeRunner` (``start``,
+    ``stop``, ``is_alive``) so the bridge node can run on it: between :meth:`start` and the first
+    period a helper thread moves the frames in real time, as configuring the drives (blocking, with
+    real-time answer timeouts) needs; after that nothing moves unless stepped.
+
+    Parameters
+    ----------
+    core : BridgeCore
+        Reads ``clock``.
+    sims : SimControllers
+        Reads ``clock``; on the core's bus.
+    clock : SimClock
+        Advanced by :meth:`period`.
+    """
+
+    def __init__(self, core, sims, clock):
+        self.core, self.sims, self.clock = core, sims, clock
+        self.bridge_alive = True            # False: the bridge neither ticks nor receives (a crash)
+        self._pump = None
+        self._pump_done = threading.Event()
+
+    def start(self):
+        """Move frames in a helper thread until the first period (or :meth:`stop`)."""
+        self._pump_done.clear()
+        self._pump = threading.Thread(target=self._move_frames, name='lockstep-pump', daemon=True)
+        self._pump.start()
+
+    def _move_frames(self):
+        while not self._pump_done.is_set():
+            self.sims.poll(0.001)
+            self.sims.step()
+            self.core.receive(0.0)
+
+    def stop(self):
+        """End the helper thread, if any."""
+        if self._pump is not None:
+            self._pump_done.set()
+            self._pump.join()
+            self._pump = None
+
+    def is_alive(self):
+        """Always: the loop runs whenever it is stepped."""
+        return True
+
+    def exchange(self):
+        """Move every pending frame both ways until the bus is quiet."""
+        moved = True
+        while moved:
+            moved = self.sims.poll(0.0)
+            if self.bridge_alive:
+                moved += self.core.receive(0.0)
+
+    def period(self):
+        """One control period: the bridge ticks, then the controllers advance to the next tick."""
+        self.stop()
+        per_tick = max(1, round(self.core.config.control_period / STEP))
+        dt = self.core.config.control_period / per_tick
+        if self.bridge_alive:
+            self.core.tick()
+        self.exchange()
+        for _ in range(per_tick):
+            self.clock.advance(dt)
+            self.sims.step()
+            self.exchange()
+
+
+class Lockstep(SteppedLoop):
+    """A bridge core, both simulated controllers and an observer bus on a virtual bus of their own.
 
     Parameters
     ----------
@@ -57,33 +128,22 @@ class Lockstep:
         channel = f'lockstep-{next(_channels)}-{id(self)}'
         params = {**CONFIGURE_MARGINS, **(parameters or {}), 'can_interface': 'virtual', 'can_channel': channel}
         self.config = BridgeConfig.from_parameters(params)
-        self.clock = SimClock()
+        clock = SimClock()
         self.sim_bus = can.Bus(interface='virtual', channel=channel)
         self.observer = can.Bus(interface='virtual', channel=channel, receive_own_messages=False)
-        self.sims = SimControllers(self.config, self.sim_bus, self.clock)
-        self.core = BridgeCore(self.config, self.clock, bus_factory)
+        super().__init__(BridgeCore(self.config, clock, bus_factory),
+                         SimControllers(self.config, self.sim_bus, clock), clock)
         self.core.open()
-        self.bridge_alive = True
         self.seen = []
         self.rejections = []
 
     def configure(self):
-        """Run the (blocking) drive configuration while a helper thread moves the frames."""
-        done = threading.Event()
-
-        def pump():
-            while not done.is_set():
-                self.sims.poll(0.001)
-                self.sims.step()
-                self.core.receive(0.0)
-
-        helper = threading.Thread(target=pump, daemon=True)
-        helper.start()
+        """Run the (blocking) drive configuration while the helper thread moves the frames."""
+        self.start()
         try:
             self.core.configure_drives()
         finally:
-            done.set()
-            helper.join()
+            self.stop()
         self._observe()
 
     def _observe(self):
@@ -93,12 +153,7 @@ class Lockstep:
             msg = self.observer.recv(0.0)
 
     def exchange(self):
-        """Move every pending frame both ways until the bus is quiet."""
-        moved = True
-        while moved:
-            moved = self.sims.poll(0.0)
-            if self.bridge_alive:
-                moved += self.core.receive(0.0)
+        super().exchange()
         self._observe()
 
     def run(self, periods, setpoint=None):
@@ -108,8 +163,6 @@ class Lockstep:
 
         Returns the core's snapshot after each period.
         """
-        per_tick = max(1, round(self.config.control_period / STEP))
-        dt = self.config.control_period / per_tick
         snapshots = []
         for _ in range(periods):
             if setpoint is not None and self.bridge_alive:
@@ -119,13 +172,7 @@ class Lockstep:
                         self.core.set_setpoint(*command)
                     except SetpointRejected as refused:
                         self.rejections.append(str(refused))
-            if self.bridge_alive:
-                self.core.tick()
-            self.exchange()
-            for _ in range(per_tick):
-                self.clock.advance(dt)
-                self.sims.step()
-                self.exchange()
+            self.period()
             snapshots.append(self.core.snapshot())
         return snapshots
 
@@ -140,6 +187,7 @@ class Lockstep:
 
     def close(self):
         """Shut every bus down."""
+        self.stop()
         self.core.close()
         self.sim_bus.shutdown()
         self.observer.shutdown()
