@@ -1,11 +1,11 @@
 """Time for a chain of nodes in one process: the wall clock, or a simulated clock this process owns.
 
 - :class:`WallTime`: the executor spins in a thread of its own; waiting polls the wall clock.
-- :class:`SimulatedTime`: the nodes run with ``use_sim_time``. Each step advances the simulation by
-  one period (the CAN bridge core and the simulated controllers in lockstep), publishes ``/clock``
-  and runs every callback that has become ready before the next step. Time waits for the callbacks,
-  so nothing falls behind however busy the machine is, and the chain runs as fast as the machine
-  allows (or at a chosen real-time factor).
+- :class:`SimulatedTime`: the nodes run with ``use_sim_time``. Each step runs the messages delivered
+  since the last one, advances the simulation by one period (the CAN bridge core and the simulated
+  controllers in lockstep), publishes ``/clock`` and runs every callback that has become ready. Time
+  waits for the callbacks, so nothing falls behind however busy the machine is, and the chain runs
+  as fast as the machine allows (or at a chosen real-time factor).
 
 Both offer ``start``, ``until(predicate, timeout, what)``, ``sleep(seconds)`` and ``close``.
 """
@@ -16,9 +16,9 @@ from rclpy.executors import ShutdownException, SingleThreadedExecutor, TimeoutEx
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-# The wait that ends a step lasts this long [s]: it lets DDS's delivery threads run, so a message
-# published late in a step arrives in that step or the next (measured: most take the next; 1 ms
-# would catch them all but halve the real-time factor).
+# The wait that ends a step lasts this long [s], letting DDS's delivery threads run. Deliveries
+# within the process take 0.2-1 ms, so most messages of a step's last callbacks arrive after it: the
+# next step runs them first, before the simulation moves (waiting 1 ms instead halved the speed).
 SETTLE = 0.0002
 POLL = 0.02
 
@@ -149,6 +149,7 @@ class SimulatedTime:
 
     def advance(self):
         """One step: the simulation moves, /clock follows, every callback that became ready runs."""
+        self.executor.run_ready(0.0)        # what arrived after the last step's final wait
         self.step()
         self._publish_clock()
         self.executor.run_ready()
