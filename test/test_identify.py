@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from snakeboard_gaits.analysis.experiment import Experiment, JointSeries, PoseSeries
-from snakeboard_gaits.analysis.identify import identify, zero_offsets_rev
+from snakeboard_gaits.analysis.identify import identify, scaled_to_total_mass, zero_offsets_rev
 from snakeboard_gaits.analysis.synthetic import write_experiment_bag
 from snakeboard_gaits.drives.units import Transmission
 from snakeboard_gaits.gaits.base import SinusoidGait
@@ -120,3 +120,46 @@ def test_bad_input_is_refused_and_nothing_overwritten(tmp_path, twin_runs, capsy
         assert identify_model.main([str(bag), '-o', str(keep), *extra]) == 1
         assert message in capsys.readouterr().err
     assert keep.read_text() == 'precious'
+
+
+def test_total_mass_sets_the_scale_and_m_is_fitted_too(tmp_path, twin_runs, capsys):
+    # robot.yaml says m = 0.8 (wrong); the whole board weighs 2 m + m0 = 2.6 kg.
+    bags = [write_experiment_bag(tmp_path / f'twin{k}', (e.joints.t, e.joints.r, e.joints.rdot),
+                                 measured=(e.measured.t, e.measured.pose))
+            for k, e in enumerate(experiments(twin_runs))]
+    robot = tmp_path / 'robot.yaml'
+    robot.write_text(ROBOT_YAML.replace('m: 1.0', 'm: 0.8'))
+    output = tmp_path / 'identified.yaml'
+    total = 2 * PLANTED['m'] + PLANTED['m0']
+    assert identify_model.main([*map(str, bags), '--robot', str(robot), '-o', str(output),
+                                '--total-mass', str(total)]) == 0
+    params = yaml.safe_load(output.read_text())['/**']['ros__parameters']
+    for name in ('m', 'j', 'm0', 'j0'):
+        assert params[name] == pytest.approx(PLANTED[name], rel=0.01), name
+    assert capsys.readouterr().out.splitlines()[1].startswith('m ')
+    # Without the weighing the same poses give the same ratios at the configured m: the scale is
+    # not in the motion.
+    fit = identify(experiments(twin_runs), {**PLANTED, 'm': 0.8, 'j': 0.04, 'm0': 0.0, 'j0': 0.0})
+    assert 'm' not in fit.values
+    for name in ('j', 'm0', 'j0'):
+        assert fit.values[name] / 0.8 == pytest.approx(PLANTED[name] / PLANTED['m'], rel=0.01), name
+    for bad in ('-1', 'nan'):
+        assert identify_model.main([str(bags[0]), '--robot', str(robot), '-o', str(tmp_path / 'x.yaml'),
+                                    '--total-mass', bad]) == 1
+        assert 'total mass' in capsys.readouterr().err
+
+
+def test_scaling_to_the_total_mass_propagates_the_covariance():
+    x = np.array([0.024, 0.48, 0.0032, 0.03, -0.02])
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(5, 5))
+    covariance = a @ a.T * 1e-6
+    scaled, scaled_covariance = scaled_to_total_mass(x, covariance, 0.8, 2.6)
+    assert scaled[:4] == pytest.approx([1.0, 0.03, 0.6, 0.004])
+    assert 2 * scaled[0] + scaled[2] == pytest.approx(2.6) and np.array_equal(scaled[4:], x[3:])
+    # The linear propagation J C J^T with J by central differences.
+    h = 1e-7
+    jac = np.column_stack([(scaled_to_total_mass(x + h * e, covariance, 0.8, 2.6)[0]
+                            - scaled_to_total_mass(x - h * e, covariance, 0.8, 2.6)[0]) / (2 * h)
+                           for e in np.eye(5)])
+    assert np.allclose(scaled_covariance, jac @ covariance @ jac.T, rtol=1e-6, atol=1e-15)

@@ -5,9 +5,10 @@ The reduced prediction from the recorded joints is fitted to the measured poses 
 the two joint zero offsets (true angle = recorded angle + offset); per experiment, the initial pose
 (nuisance parameters, so that one noisy first sample does not bias the fit).
 
-The outer-link mass m is held at its configured (weighed) value: without external forces the motion
-is invariant under scaling every mass and inertia together, so poses determine only j/m, m0/m and
-j0/m. Geometry (R, H) is taken as measured.
+Without external forces the motion is invariant under scaling every mass and inertia together, so
+poses determine only the ratios j/m, m0/m and j0/m. The scale comes from a weighing: either the
+outer-link mass m stays at its configured value, or, given the board's total mass 2 m + m0 (one
+weighing of the whole board), m is fitted too. Geometry (R, H) is taken as measured.
 """
 import re
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from snakeboard_gaits.mechanics.se2 import compose
 from .prediction import DEFAULT_MAX_GAP, predict
 
 FITTED = ('j', 'm0', 'j0', 'offset1', 'offset2')
+INERTIAL = ('m', 'j', 'm0', 'j0')
 OFFSET_BOUND = 0.5               # rad: a joint zero further off is a mounting error, not a fit result
 
 
@@ -30,9 +32,11 @@ class Identification:
 
     Attributes
     ----------
+    names : tuple
+        The fitted quantities: :data:`FITTED`, with ``m`` first when the total mass was given.
     values, sigma : dict
-        Fitted value and one-standard-deviation uncertainty of each name in :data:`FITTED`
-        (``sigma`` from the Gauss-Newton covariance s^2 (J^T J)^-1 of the pose residuals).
+        Fitted value and one-standard-deviation uncertainty of each of ``names`` (``sigma`` from
+        the Gauss-Newton covariance s^2 (J^T J)^-1 of the pose residuals).
     params : dict
         The complete model parameters with the fitted ones replaced.
     initial_poses : (E, 3) fitted start poses of the experiments.
@@ -42,6 +46,7 @@ class Identification:
         Half the sum of squared (scaled) residuals before and after the fit.
     """
 
+    names: tuple
     values: dict
     sigma: dict
     params: dict
@@ -61,8 +66,9 @@ def _usable(experiment):
     return experiment.measured.t[keep], experiment.measured.pose[keep]
 
 
-def identify(experiments, params, heading_length=None, max_gap=DEFAULT_MAX_GAP, max_nfev=2000):
-    """Fit j, m0, j0 and the joint zero offsets to the measured poses of one or more experiments.
+def identify(experiments, params, total_mass=None, heading_length=None, max_gap=DEFAULT_MAX_GAP,
+             max_nfev=2000):
+    """Fit j, m0, j0 (and m) and the joint zero offsets to the measured poses of experiments.
 
     Parameters
     ----------
@@ -70,6 +76,9 @@ def identify(experiments, params, heading_length=None, max_gap=DEFAULT_MAX_GAP, 
         Each starting from rest, with ``joints`` and ``measured``.
     params : dict
         VIS model parameters (m, j, R, H, m0, j0); the fit starts from them.
+    total_mass : float, optional
+        The board's weighed total mass 2 m + m0 [kg]: sets the scale, so m is fitted too.
+        Without it m keeps its value in ``params``.
     heading_length : float, optional
         Length [m] that converts heading residuals into position-like ones; default R + H.
     max_gap : float
@@ -84,6 +93,8 @@ def identify(experiments, params, heading_length=None, max_gap=DEFAULT_MAX_GAP, 
     params = {k: float(v) for k, v in params.items()}
     if not experiments:
         raise ValueError('no experiments to identify from')
+    if total_mass is not None and not (np.isfinite(total_mass) and total_mass > 0.0):
+        raise ValueError(f'total mass must be a positive number of kg, got {total_mass}')
     length = heading_length or params['R'] + params['H']
     data = []
     for experiment in experiments:
@@ -128,15 +139,36 @@ def identify(experiments, params, heading_length=None, max_gap=DEFAULT_MAX_GAP, 
     variance = float(np.sum(final ** 2)) / dof
     jac = solution.jac
     covariance = np.linalg.pinv(jac.T @ jac) * variance
-    sigma = np.sqrt(np.clip(np.diag(covariance)[:n_fit], 0.0, None))
-    values = dict(zip(FITTED, (float(v) for v in solution.x[:n_fit])))
+    names, x, covariance = FITTED, solution.x[:n_fit], covariance[:n_fit, :n_fit]
+    if total_mass is not None:
+        names = ('m',) + FITTED
+        x, covariance = scaled_to_total_mass(x, covariance, params['m'], total_mass)
+    sigma = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    values = dict(zip(names, (float(v) for v in x)))
     return Identification(
-        values=values, sigma=dict(zip(FITTED, (float(s) for s in sigma))),
-        params={**params, 'j': values['j'], 'm0': values['m0'], 'j0': values['j0']},
+        names=names, values=values, sigma=dict(zip(names, (float(s) for s in sigma))),
+        params={**params, **{k: values[k] for k in INERTIAL if k in values}},
         initial_poses=solution.x[n_fit:].reshape(-1, 3),
         rms_position=float(np.sqrt(np.mean(final[:, 0] ** 2 + final[:, 1] ** 2))),
         rms_heading=float(np.sqrt(np.mean((final[:, 2] / length) ** 2))),
         cost_start=cost_start, cost_final=float(solution.cost), message=solution.message)
+
+
+def scaled_to_total_mass(x, covariance, m, total_mass):
+    """(m, j, m0, j0, offsets...) and their covariance from a fit (j, m0, j0, offsets...) at outer-link
+    mass ``m``, every mass and inertia scaled by s = total_mass / (2 m + m0) (the motion is the same)."""
+    j, m0, j0 = x[:3]
+    s = total_mass / (2.0 * m + m0)
+    ds = -s / (2.0 * m + m0)                # d s / d m0
+    n = len(x)
+    jac = np.zeros((n + 1, n))              # d (m, j, m0, j0, offsets) / d (j, m0, j0, offsets)
+    jac[0, 1] = m * ds
+    jac[1, 0], jac[1, 1] = s, j * ds
+    jac[2, 1] = s + m0 * ds
+    jac[3, 1], jac[3, 2] = j0 * ds, s
+    jac[4:, 3:] = np.eye(n - 3)
+    scaled = np.concatenate([[s * m, s * j, s * m0, s * j0], x[3:]])
+    return scaled, jac @ covariance @ jac.T
 
 
 def zero_offsets_rev(current_rev, offsets_rad, belt_ratio, direction):
@@ -171,7 +203,7 @@ def updated_robot_yaml(text, identification, transmission=None):
     -------
     str
     """
-    for key in ('j', 'm0', 'j0'):
+    for key in (k for k in INERTIAL if k in identification.values):
         text, count = _set_scalar(text, key, f'{identification.values[key]:.6g}')
         if not count:
             raise ValueError(f'robot.yaml has no "{key}:" entry to update')

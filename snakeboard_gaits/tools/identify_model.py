@@ -1,9 +1,9 @@
-"""identify_model: fit j, m0, j0 and the joint zero offsets to the measured poses of recorded bags.
+"""identify_model: fit j, m0, j0 (m too, given the total mass) and the joint zero offsets to bags.
 
 The reduced model's prediction from the recorded joint states is fitted (scipy least squares) to the
-measured poses of every BAG at once. m stays at its configured value: the motion only determines the
-ratios j/m, m0/m, j0/m. Writes robot.yaml with the fitted values (comments kept) and the
-transmission zero offsets corrected.
+measured poses of every BAG at once. The motion only determines the ratios j/m, m0/m, j0/m: m stays
+at its configured value, or with --total-mass (the weighed board, 2 m + m0) it is fitted as well.
+Writes robot.yaml with the fitted values (comments kept) and the transmission zero offsets corrected.
 """
 import argparse
 import sys
@@ -13,7 +13,7 @@ import numpy as np
 import yaml
 
 from snakeboard_gaits.analysis.experiment import load_experiment
-from snakeboard_gaits.analysis.identify import FITTED, identify, updated_robot_yaml
+from snakeboard_gaits.analysis.identify import identify, updated_robot_yaml
 from snakeboard_gaits.mechanics import PARAMETERS
 from snakeboard_gaits.recording import load_robot_config
 
@@ -27,6 +27,8 @@ def build_parser():
                              'configuration)')
     parser.add_argument('-o', '--output', default='robot_identified.yaml',
                         help='updated robot.yaml to write (default robot_identified.yaml)')
+    parser.add_argument('--total-mass', type=float, metavar='KG',
+                        help='the weighed board, 2 m + m0 [kg]: fit m too (default: m as configured)')
     parser.add_argument('--force', action='store_true', help='overwrite --output if it exists')
     return parser
 
@@ -44,7 +46,7 @@ def robot_text_and_config(robot_path, experiments):
 def result_table(start, result):
     """Text table: each fitted quantity, its start value, the fit and the 1-sigma uncertainty."""
     lines = [f'{"":10s} {"start":>12s} {"fitted":>12s} {"1 sigma":>12s}']
-    for name in FITTED:
+    for name in result.names:
         initial = start.get(name, 0.0)
         lines.append(f'{name:10s} {initial:12.6g} {result.values[name]:12.6g} {result.sigma[name]:12.2g}')
     lines.append(f'residual RMS: position {result.rms_position:.3g} m, heading {result.rms_heading:.3g} rad '
@@ -65,7 +67,7 @@ def main(argv=None):
         if robot.get('system', 'vis') != 'vis':
             raise ValueError('identification fits the VIS parameters; the robot is not a vis')
         params = {name: float(robot[name]) for name in PARAMETERS['vis'] if name in robot}
-        result = identify(experiments, params)
+        result = identify(experiments, params, total_mass=args.total_mass)
         updated = updated_robot_yaml(text, result, robot.get('transmission'))
     except (OSError, ValueError, KeyError) as err:
         print(f'identify_model: {err}', file=sys.stderr)
