@@ -167,11 +167,8 @@ class ExperimentRun:
         self.sim_clock = SimClock() if args.use_sim_time else None
         if not args.real_robot:
             self._make_simulated_controllers()
-        if args.use_sim_time:
-            self.bridge = CanBridgeNode(core_clock=self.sim_clock, loop=self._stepped_loop,
-                                        parameter_overrides=bus_overrides)
-        else:
-            self.bridge = CanBridgeNode(parameter_overrides=bus_overrides)
+        lockstep = {'core_clock': self.sim_clock, 'loop': self._stepped_loop} if args.use_sim_time else {}
+        self.bridge = CanBridgeNode(parameter_overrides=bus_overrides, **lockstep)
         stall = [] if args.real_robot or args.use_sim_time else [Parameter('max_gap', value=SIM_STALL)]
         self.estimator = Estimator(parameter_overrides=common + stall)
         self.twin = None if args.real_robot else PlantSim(parameter_overrides=common + self._twin_overrides())
