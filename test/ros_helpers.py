@@ -92,6 +92,7 @@ class RosHarness:
         # One thread: with rclpy 7.1.6 a MultiThreadedExecutor serving a reliable publisher and its
         # subscriber in the same process was seen to busy-wait holding the GIL, starving the
         # publisher's timer to ~3 ticks/s (a 200 Hz timer, measured); a single thread runs at rate.
+        # Upstream: ros2/rclpy#1452, fixed by ros2/rclpy#1547.
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
