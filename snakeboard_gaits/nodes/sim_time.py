@@ -7,7 +7,7 @@
   waits for the callbacks, so nothing falls behind however busy the machine is, and the chain runs
   as fast as the machine allows (or at a chosen real-time factor).
 
-Both offer ``start``, ``until(predicate, timeout, what)``, ``sleep(seconds)`` and ``close``.
+Both offer ``start``, ``until(predicate, timeout, what)``, ``sleep(seconds)``, ``elapsed`` and ``close``.
 """
 import threading
 import time
@@ -33,8 +33,9 @@ class SteppedExecutor(SingleThreadedExecutor):
             try:
                 handler, _, _ = self.wait_for_ready_callbacks(timeout_sec=settle)
             except TimeoutException:
-                # A ROS-time timer made due by /clock is not reported by the waits that follow
-                # (rclpy 7.1.6: every timer fired a step late) until something wakes the executor.
+                # A ROS-time timer made due by /clock may not be reported by the waits that follow
+                # until something wakes the executor (rclpy 7.1.6, several nodes with timers: the
+                # timers fired a step late, the simulation already a step ahead of their time).
                 wakes += 1
                 if wakes > 2 or not any(timer.is_ready() for node in self.get_nodes() for timer in node.timers):
                     return count
