@@ -9,6 +9,7 @@ staleness 100 periods (0.5 s), drive heartbeats every 0.2 s (lost after 0.6 s), 
 timeouts 5 s. Setpoints stream from a thread of their own, as from a gait generator, so the command
 timeout never disables the drives while the test waits. Every wait is on a condition, with a bound.
 """
+import os
 import re
 import signal
 from pathlib import Path
@@ -26,7 +27,7 @@ from sensor_msgs.msg import JointState
 from ros_helpers import ROBOT_YAML, NodeProcess, harness, wait_until  # noqa: F401 - the fixture
 from snakeboard_gaits.drives import cia402, odrive
 from snakeboard_gaits.drives.config import BridgeConfig, load_parameters
-from snakeboard_gaits.drives.remote_bus import LOOPBACK, READY_TEXT, RemoteBusServer
+from snakeboard_gaits.drives.remote_bus import LOOPBACK, READY_TEXT, RemoteBusServer, read_output
 from snakeboard_gaits.nodes.common import SETPOINT_QOS
 
 DRIVE_TIMEOUT = 0.5
@@ -52,6 +53,16 @@ def test_remote_server_listens_on_loopback_only_and_relays_between_clients():
             sender.shutdown()
             receiver.shutdown()
     assert received is not None and received.arbitration_id == 0x123 and bytes(received.data) == b'\x01\x02\x03'
+
+
+def test_reading_a_childs_output_leaves_its_write_offset_alone():
+    """The child writes where the shared offset is: a read that moved it (seek(0) + read()) could
+    make the child overwrite the start of its output (once the server's ready line)."""
+    log = tempfile.TemporaryFile(mode='w+')
+    subprocess.run([sys.executable, '-c', 'print("ready")'], stdout=log, check=True)
+    os.lseek(log.fileno(), 2, os.SEEK_SET)
+    assert read_output(log) == 'ready\n'
+    assert os.lseek(log.fileno(), 0, os.SEEK_CUR) == 2
 
 
 def config_file(tmp_path, protocol, interface, channel):
@@ -99,8 +110,7 @@ class Observer:
 
 def status_lines(log):
     """motor_sim's status lines written so far."""
-    log.seek(0)
-    return [line for line in log.read().splitlines() if line.startswith('motor_sim: front_joint')]
+    return [line for line in read_output(log).splitlines() if line.startswith('motor_sim: front_joint')]
 
 
 def sim_states(log):

@@ -5,6 +5,7 @@ the simulated robot (launch/sim.launch.py), the cross-process tests and the benc
 python-can-remote server and connect to it with ``interface='remote'``. Its own default is to listen
 on every interface: :func:`server_command` always binds 127.0.0.1.
 """
+import os
 import socket
 import subprocess
 import sys
@@ -39,6 +40,17 @@ def server_command(port=DEFAULT_PORT, channel='snakeboard', python=sys.executabl
 def channel_url(port=DEFAULT_PORT):
     """The python-can ``channel`` of a client of the server on ``port`` (with ``interface='remote'``)."""
     return f'ws://{LOOPBACK}:{int(port)}/'
+
+
+def read_output(log):
+    """Everything a child process has written to the file ``log`` so far.
+
+    The child writes at the file offset it shares with this process; seek(0) + read() would move it,
+    and a write landing in between then overwrites the start of the file (the server's ready line,
+    a motor_sim status line). pread leaves the offset alone.
+    """
+    fd = log.fileno()
+    return os.pread(fd, os.fstat(fd).st_size, 0).decode(errors='replace')
 
 
 def free_port():
@@ -81,8 +93,7 @@ class RemoteBusServer:
 
     def output(self):
         """Everything the server has logged so far."""
-        self._log.seek(0)
-        return self._log.read()
+        return read_output(self._log)
 
     def close(self):
         """Terminate the server (killed if it does not exit within 10 s)."""
