@@ -109,9 +109,11 @@ def main(args=None):
         print(f'motor_sim: {error}', file=sys.stderr)
         bus.shutdown()
         return 2
-    done = threading.Event()
+    # The handler only records the signal: an Event.set() there deadlocked when the signal landed
+    # while this thread held the same Event's lock inside Event.wait() (motor_sim ignoring SIGTERM).
+    signals = []
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: done.set())
+        signal.signal(sig, lambda signum, _: signals.append(signum))
     runner = SimRunner(sims)
     runner.start()
     if options.commands:
@@ -119,7 +121,8 @@ def main(args=None):
     print(f'motor_sim: {config.protocol} controllers {config.node_ids} on {config.bus}', flush=True)
     period = options.status_period
     next_status = time.monotonic() + period
-    while not done.wait(0.05):
+    while not signals:
+        time.sleep(0.05)
         if period > 0 and time.monotonic() >= next_status:
             next_status += period
             print(status_line(sims), flush=True)
