@@ -21,6 +21,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
+from snakeboard_gaits.drives.remote_bus import read_output
+
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config'
 ROBOT_YAML = CONFIG / 'robot.yaml'
@@ -64,8 +66,7 @@ class NodeProcess:
         return self.process.poll() is None
 
     def output(self):
-        self._output.seek(0)
-        return self._output.read()
+        return read_output(self._output)
 
     def stop(self, sig=signal.SIGINT, timeout=10.0):
         """Send ``sig``, wait for the exit; returns ``(returncode, output)`` (killed after ``timeout``)."""

@@ -137,9 +137,10 @@ class SetpointStream:
 
 
 @pytest.mark.parametrize('protocol', ['cia402', 'odrive'])
-# Known flaky, cause not found yet: about one run in twenty the second bridge answers but the drives
-# never report enabled again (seen on a loaded machine and once in CI). Rerun rather than hide it:
-# a rerun is reported in the summary.
+# Known flaky, cause not found yet: the second bridge answered but the drives never reported enabled
+# again (seen on a loaded machine and once in CI; not in 230 runs since, whose two failures had other
+# causes, now fixed). Rerun rather than hide it: a rerun is reported in the summary, and a
+# failure prints the bridge's log, motor_sim's status and every frame since the restart.
 @pytest.mark.flaky(reruns=2, reruns_delay=1)
 def test_bridge_and_motor_sim_in_separate_processes(protocol, remote_server, tmp_path, harness):  # noqa: F811
     run_end_to_end(protocol, 'remote', remote_server, tmp_path, harness)
@@ -212,13 +213,18 @@ def run_end_to_end(protocol, interface, channel, tmp_path, harness):  # noqa: F8
 
         # A new bridge clears the faults on activation; SIGTERM then disables the drives.
         states.clear()
+        restarted = time.monotonic()
         bridge = NodeProcess('can_bridge_node', params_files=[path], parameters={'autostart': 'true'})
         wait_until(lambda: len(states) > 5, 30.0, what='joint_states of the second bridge')
         try:
             wait_until(lambda: sim_states(sim_log)[-1:] == [(False, False)], 20.0, interval=0.02,
                        what='the drives enabled again')
         except AssertionError as error:
-            raise AssertionError(f'{error}: {bridge.output()}') from None
+            # Everything the known flake (see the marker) would need to be explained.
+            frames = '\n'.join(f'{t - restarted:8.3f} {m.arbitration_id:03X} {bytes(m.data).hex()}'
+                               for t, m in list(observer.frames) if t >= restarted)
+            raise AssertionError(f'{error}\nbridge: {bridge.output()}\nmotor_sim: '
+                                 f'{status_lines(sim_log)[-5:]}\nframes since the restart:\n{frames}') from None
         stop_sent = time.monotonic()
         # Either signal disables the drives: SIGTERM (a service manager) and SIGINT (Ctrl-C).
         code, output = bridge.stop(sig=signal.SIGTERM if protocol == 'cia402' else signal.SIGINT)
