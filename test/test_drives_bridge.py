@@ -261,6 +261,25 @@ def test_bridge_silence_stops_the_drives_by_themselves(rig):
         assert all(sim.axis_error & odrive.WATCHDOG_TIMER_EXPIRED for sim in rig.sims.controllers)
 
 
+def test_frames_that_arrived_while_the_bridge_thread_stalled_count_as_fresh():
+    """The bridge's thread is held up for 12 periods (60 ms: longer than the 50 ms feedback timeout,
+    shorter than the drives' 100 ms watchdog) while the ODrive axes keep sending their cyclic
+    feedback: the first tick after it sees that feedback, so nothing faults."""
+    rig = Lockstep({'protocol': 'odrive'})
+    try:
+        rig.configure()
+        rig.activate()
+        rig.run(10, stream([0.3, 0.3]))
+        rig.bridge_alive = False
+        rig.run(12)
+        rig.bridge_alive = True
+        rig.core.set_setpoint(JOINTS, [0.3, 0.3], [0.0, 0.0])     # the setpoint queued meanwhile
+        rig.core.tick()
+        assert rig.core.state is State.ACTIVE, rig.core.reason
+    finally:
+        rig.close()
+
+
 class FlakyBus:
     """Wraps a bus; its sends and receives fail while ``broken`` is set, like ENOBUFS / a dead socket."""
 

@@ -361,10 +361,14 @@ class BridgeCore:
             self._fault(f'bus: {why}')
 
     def tick(self):
-        """One control period: safety checks, then the frames of this period."""
+        """One control period: the frames received so far, safety checks, then this period's frames."""
         with self.lock:
             if self.state is State.CLOSED:
                 return
+            if not self._bus_broken:
+                # Frames that arrived while this thread was held up (a stall of the interpreter)
+                # are evidence the drives are alive: take them before judging staleness.
+                self.receive(0.0)
             now = self.clock()
             if self._bus_broken:
                 self._try_reopen(now)
