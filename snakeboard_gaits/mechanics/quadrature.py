@@ -17,7 +17,7 @@ def _operators(n):
     (Q f)_j = int_{-1}^{x_j} p_f, p_f the polynomial interpolating f, for n nodes."""
     x = -np.cos(np.pi * np.arange(n) / (n - 1))
     to_coeffs = np.linalg.inv(cheb.chebvander(x, n - 1))
-    integrate = np.stack([cheb.chebint(np.eye(n)[k], lbnd=-1.0) for k in range(n)], axis=1)
+    integrate = cheb.chebint(np.eye(n), lbnd=-1.0)       # column k: the integral of T_k
     Q = cheb.chebvander(x, n) @ integrate @ to_coeffs
     for arr in (x, Q):
         arr.setflags(write=False)
