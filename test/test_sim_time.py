@@ -70,13 +70,19 @@ def make_time(chain, **kwargs):
     return sim
 
 
-def test_timers_fire_at_their_simulated_times_and_messages_follow_within_a_step(context):
-    chain = Chain(context)
+def run_for(chain, seconds):
+    """Run the chain for ``seconds`` of simulated time; the stamps fired by then, all of them heard."""
     sim = make_time(chain)
-    sim.sleep(1.01)
+    sim.sleep(seconds)
     fired = list(chain.fired)
     sim.until(lambda: len(chain.heard) >= len(fired), 1.0, 'the last messages')
     sim.close()
+    return fired
+
+
+def test_timers_fire_at_their_simulated_times_and_every_message_follows_in_order(context):
+    chain = Chain(context)
+    fired = run_for(chain, 1.01)
     # The timer fires at its due times on the simulated clock, from the start every 10 ms to the
     # 1.01 s reached, none late, missed or twice.
     assert fired == [EPOCH_NS + 10_000_000 * k for k in range(102)]
@@ -91,11 +97,7 @@ def test_timers_fire_at_their_simulated_times_and_messages_follow_within_a_step(
 def test_time_waits_for_slow_callbacks(context):
     # A callback ten times slower than real time loses nothing: time moves when it is done.
     chain = Chain(context, callback_cost=0.02, timer_period=0.002)
-    sim = make_time(chain)
-    sim.sleep(0.2)
-    fired = list(chain.fired)
-    sim.until(lambda: len(chain.heard) >= len(fired), 1.0, 'the last messages')
-    sim.close()
+    fired = run_for(chain, 0.2)
     # A 2 ms timer on 5 ms steps fires once per step from the start (rcl timers skip missed
     # periods, as on a busy robot), always at its step's time, and every message arrives.
     assert fired == [EPOCH_NS + 5_000_000 * k for k in range(41)]
