@@ -36,7 +36,7 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from snakeboard_gaits.drives import cia402, odrive  # noqa: E402
-from snakeboard_gaits.drives.bus import frame_bits  # noqa: E402
+from snakeboard_gaits.drives.bus import FrameRecorder, frame_bits  # noqa: E402
 from snakeboard_gaits.drives.config import BridgeConfig, load_parameters  # noqa: E402
 from snakeboard_gaits.drives.remote_bus import RemoteBusServer  # noqa: E402
 from snakeboard_gaits.drives.sim.lockstep import Lockstep  # noqa: E402
@@ -106,23 +106,13 @@ class Probe:
         self.executor.add_node(self.node)
         self._spinner = threading.Thread(target=self.executor.spin, daemon=True)
         self._spinner.start()
-        self.bus = can.Bus(interface='remote', channel=url)
-        self.frames = []
-        self._stop = threading.Event()
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
+        self.observer = FrameRecorder(can.Bus(interface='remote', channel=url))
 
     def _on_diagnostics(self, msg):
         for status in msg.status:
             if status.name == 'can_bridge':
                 values = {kv.key: kv.value for kv in status.values}
                 self.bridge_rates.append((time.monotonic(), float(values['frames_per_s'])))
-
-    def _read(self):
-        while not self._stop.is_set():
-            msg = self.bus.recv(0.05)
-            if msg is not None:
-                self.frames.append((time.monotonic(), msg))
 
     def decode(self, msg):
         """(kind, joint-0 position [rad]) of a front-drive setpoint or feedback frame, else None."""
@@ -141,9 +131,7 @@ class Probe:
         return None
 
     def close(self):
-        self._stop.set()
-        self._reader.join()
-        self.bus.shutdown()
+        self.observer.close()
         self.executor.shutdown()
         self._spinner.join(5.0)   # nothing may use the node while it is destroyed
         self.node.destroy_node()
@@ -170,7 +158,7 @@ def measure(protocol, rate, seconds, url, workdir):
     bridge = None
     try:
         # The bridge configures once at start-up: start it when the controllers are on the bus.
-        if not wait_for(lambda: probe.frames, 30.0):
+        if not wait_for(lambda: probe.observer.frames, 30.0):
             return [f'{protocol} {rate} Hz: motor_sim sent nothing within 30 s']
         bridge = subprocess.Popen([str(BIN / 'can_bridge_node'), '--ros-args', '--params-file', str(path),
                                    '-p', 'autostart:=true'], stdout=logs, stderr=subprocess.STDOUT)
@@ -192,7 +180,7 @@ def measure(protocol, rate, seconds, url, workdir):
         cpu = {name: (cpu_seconds(p.pid) - cpu0[name]) / wall for name, p in
                (('can_bridge_node', bridge), ('motor_sim', sim))}
         time.sleep(0.1)
-        frames = [(t, m) for t, m in probe.frames if start <= t <= start + wall]
+        frames = [(t, m) for t, m in probe.observer.frames if start <= t <= start + wall]
         decoded = [(t, probe.decode(m)) for t, m in frames]
         setpoint_frames = [(t, v) for t, d in decoded if d and d[0] == 'setpoint' for v in [d[1]]]
         feedback_frames = [(t, v) for t, d in decoded if d and d[0] == 'feedback' for v in [d[1]]]

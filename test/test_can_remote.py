@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 
 from ros_helpers import ROBOT_YAML, NodeProcess, harness, wait_until  # noqa: F401 - the fixture
 from snakeboard_gaits.drives import cia402, odrive
+from snakeboard_gaits.drives.bus import FrameRecorder
 from snakeboard_gaits.drives.config import BridgeConfig, load_parameters
 from snakeboard_gaits.drives.remote_bus import LOOPBACK, READY_TEXT, RemoteBusServer, read_output
 from snakeboard_gaits.nodes.common import SETPOINT_QOS
@@ -77,35 +78,6 @@ def config_file(tmp_path, protocol, interface, channel):
     path = tmp_path / 'robot.yaml'
     path.write_text(yaml.safe_dump(document))
     return path
-
-
-class Observer:
-    """A third client on the shared bus, collecting every frame with its receive time (own thread)."""
-
-    def __init__(self, interface, channel):
-        self.bus = can.Bus(interface=interface, channel=channel)
-        self.frames = []
-        self._stop = threading.Event()
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self):
-        while not self._stop.is_set():
-            msg = self.bus.recv(0.05)
-            if msg is not None:
-                self.frames.append((time.monotonic(), msg))
-
-    def since(self, t0):
-        return [m for t, m in list(self.frames) if t >= t0]
-
-    def first(self, t0, wanted):
-        """Receive time of the first frame since ``t0`` for which ``wanted(msg)`` holds, else None."""
-        return next((t for t, m in list(self.frames) if t >= t0 and wanted(m)), None)
-
-    def close(self):
-        self._stop.set()
-        self._reader.join()
-        self.bus.shutdown()
 
 
 def status_lines(log):
@@ -161,7 +133,7 @@ def run_end_to_end(protocol, interface, channel, tmp_path, harness):  # noqa: F8
     sim = subprocess.Popen([sys.executable, '-m', 'snakeboard_gaits.tools.motor_sim',
                             '--config', str(path), '--status-period', '0.1'],
                            stdout=sim_log, stderr=subprocess.STDOUT, text=True)
-    observer = Observer(interface, channel)
+    observer = FrameRecorder(can.Bus(interface=interface, channel=channel))
     bridge = stream = None
     try:
         states = harness.collect(JointState, 'joint_states')

@@ -1,7 +1,9 @@
-"""The bus underneath the bridge: a reopenable port, frame bit lengths, bus load, error frames."""
+"""The bus underneath the bridge: a reopenable port, frame bit lengths, bus load, error frames,
+and a client that records every frame (tests, benchmarks)."""
 import collections
 import math
 import threading
+import time
 
 import can
 
@@ -124,3 +126,38 @@ class BusPort:
         if bus is None:
             raise can.CanOperationError('bus is closed')
         return bus.recv(timeout)
+
+
+class FrameRecorder:
+    """A client on ``bus`` that records every frame with its receive time (monotonic), in a thread.
+
+    ``frames`` is a list of (time, can.Message), appended while it runs; :meth:`close` stops the
+    thread and shuts the bus down.
+    """
+
+    def __init__(self, bus):
+        self.bus = bus
+        self.frames = []
+        self._stop = threading.Event()
+        self._reader = threading.Thread(target=self._read, name='frame-recorder', daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        while not self._stop.is_set():
+            msg = self.bus.recv(0.05)
+            if msg is not None:
+                self.frames.append((time.monotonic(), msg))
+
+    def since(self, t0):
+        """The frames received at or after ``t0``."""
+        return [m for t, m in list(self.frames) if t >= t0]
+
+    def first(self, t0, wanted):
+        """Receive time of the first frame since ``t0`` for which ``wanted(msg)`` holds, else None."""
+        return next((t for t, m in list(self.frames) if t >= t0 and wanted(m)), None)
+
+    def close(self):
+        """Stop recording and shut the bus down."""
+        self._stop.set()
+        self._reader.join()
+        self.bus.shutdown()

@@ -7,7 +7,8 @@
   waits for the callbacks, so nothing falls behind however busy the machine is, and the chain runs
   as fast as the machine allows (or at a chosen real-time factor).
 
-Both offer ``start``, ``until(predicate, timeout, what)``, ``sleep(seconds)``, ``elapsed`` and ``close``.
+Both offer ``start``, ``until(predicate, timeout, what)``, ``sleep(seconds)`` and ``close``;
+:class:`SimulatedTime` also ``elapsed`` (wall and simulated seconds).
 """
 import threading
 import time
@@ -66,11 +67,9 @@ class WallTime:
         self.executor = _single_thread_executor(nodes, SingleThreadedExecutor)
         self._done = Future()
         self._spinner = None
-        self._start = None
 
     def start(self):
         """Start spinning."""
-        self._start = time.monotonic()
         # Spinning until a future completes lets close() end the spin before the executor shuts down.
         self._spinner = threading.Thread(target=self.executor.spin_until_future_complete,
                                          args=(self._done,), daemon=True)
@@ -87,12 +86,6 @@ class WallTime:
     def sleep(self, seconds):
         """Let the chain run for ``seconds``."""
         time.sleep(seconds)
-
-    def elapsed(self):
-        """(wall, wall) seconds since :meth:`start`: this chain's time is the wall clock."""
-        wall = time.monotonic() - self._start
-        return wall, wall
-
     def close(self):
         """End the spin (callbacks finish first), then shut the executor down."""
         if self._spinner is not None:

@@ -60,6 +60,17 @@ def parse_assignment(text):
         raise argparse.ArgumentTypeError(f'expected NAME=NUMBER, got {text!r}') from None
 
 
+def non_negative_float(text):
+    """argparse type: a number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float('nan')
+    if not value >= 0.0:
+        raise argparse.ArgumentTypeError(f'must be a number >= 0, got {text!r}')
+    return value
+
+
 def build_parser():
     """Return the argument parser of ``run_experiment``."""
     parser = argparse.ArgumentParser(prog='run_experiment', description=__doc__.split('\n')[0],
@@ -93,7 +104,7 @@ def build_parser():
     setup.add_argument('--use-sim-time', action='store_true',
                        help='simulated robot on a simulated clock: the nodes take /clock from this process, '
                             'the CAN bridge and the controllers step in lockstep')
-    setup.add_argument('--real-time-factor', type=float, default=0.0,
+    setup.add_argument('--real-time-factor', type=non_negative_float, default=0.0,
                        help='with --use-sim-time: simulated seconds per wall second at most '
                             '(default 0: as fast as possible)')
     out = parser.add_argument_group('output')
@@ -367,9 +378,6 @@ def main(argv=None):
     if args.real_robot and args.use_sim_time:
         print('run_experiment: --use-sim-time simulates the robot; the real one keeps real time',
               file=sys.stderr)
-        return 2
-    if not args.real_time_factor >= 0.0:
-        print(f'run_experiment: --real-time-factor must be >= 0, got {args.real_time_factor}', file=sys.stderr)
         return 2
     if not Path(args.robot).is_file():
         print(f'run_experiment: no robot file {args.robot}', file=sys.stderr)

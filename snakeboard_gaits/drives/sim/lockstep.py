@@ -62,6 +62,9 @@ class SteppedLoop:
 
     def __init__(self, core, sims, clock):
         self.core, self.sims, self.clock = core, sims, clock
+        # the controllers' dynamics advance in steps of about STEP within each control period
+        self._substeps = max(1, round(core.config.control_period / STEP))
+        self._substep = core.config.control_period / self._substeps
         self.bridge_alive = True            # False: the bridge neither ticks nor receives (a crash)
         self._pump = None
         self._pump_done = threading.Event()
@@ -100,13 +103,11 @@ class SteppedLoop:
     def period(self):
         """One control period: the bridge ticks, then the controllers advance to the next tick."""
         self.stop()
-        per_tick = max(1, round(self.core.config.control_period / STEP))
-        dt = self.core.config.control_period / per_tick
         if self.bridge_alive:
             self.core.tick()
         self.exchange()
-        for _ in range(per_tick):
-            self.clock.advance(dt)
+        for _ in range(self._substeps):
+            self.clock.advance(self._substep)
             self.sims.step()
             self.exchange()
 
