@@ -37,6 +37,21 @@ def exp(xi, dt=1.0):
     return np.array([a * v1 - b * v2, b * v1 + a * v2, w])
 
 
+def log(g):
+    """Inverse of :func:`exp` (dt = 1): the body velocity held for a unit time that reaches ``g``,
+    heading change taken as given (not wrapped)."""
+    x, y, w = (float(c) for c in g)
+    if abs(w) < 1e-4:
+        a = 1.0 - w * w / 6.0
+        b = w / 2.0 - w ** 3 / 24.0
+    else:
+        a = np.sin(w) / w
+        b = (1.0 - np.cos(w)) / w
+    # exp's (x, y) = [[a, -b], [b, a]] (v1, v2); that matrix is a rotation-scaling, inverted in closed form
+    d = a * a + b * b
+    return np.array([(a * x + b * y) / d, (a * y - b * x) / d, w])
+
+
 def compose(g, h):
     """Group product g h: pose ``h`` (given relative to ``g``) expressed in the frame ``g`` is given in.
     Vectorised over poses (..., 3)."""
