@@ -71,6 +71,8 @@ class Run:
 
 
 def goal_error(pose, goal):
+    """(distance [m], |heading error| wrapped [rad]) from ``pose`` to ``goal``."""
+    pose, goal = np.asarray(pose, dtype=float), np.asarray(goal, dtype=float)
     return float(np.hypot(*(pose[:2] - goal[:2]))), float(abs(wrap_angle(pose[2] - goal[2])))
 
 

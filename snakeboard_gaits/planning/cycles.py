@@ -106,13 +106,12 @@ class RestToRestFamily:
     def expressions(self, p):
         """phi1(t), phi2(t) as expressions of the gait generator's whitelist (t in s), exact to 17 digits."""
         sin_coeffs, cos_coeffs, offset = self.coefficients(p)
-        w = self.omega
         out = []
         for i in range(2):
-            terms = [f'{offset[i]!r}']
+            terms = [repr(float(offset[i]))]
             for k in range(self.degree):
-                terms.append(f'{sin_coeffs[i, k]!r}*sin({(k + 1) * w!r}*t)')
-                terms.append(f'{cos_coeffs[i, k]!r}*cos({(k + 1) * w!r}*t)')
+                w = repr(float((k + 1) * self.omega))
+                terms += [f'{float(sin_coeffs[i, k])!r}*sin({w}*t)', f'{float(cos_coeffs[i, k])!r}*cos({w}*t)']
             out.append(' + '.join(terms).replace('+ -', '- '))
         return tuple(out)
 

@@ -25,6 +25,7 @@ from .cycles import CycleError, solve_cycle
 MAX_STEP = (0.08, 0.5)   # [m, rad] largest translation and rotation asked of one cycle: about 80 % of
                          # what robot.yaml's limits give along x (the hardest direction, ~0.1 m at 4 s)
 MAX_CYCLES = 60
+AT_GOAL = 1e-9           # scaled distance to the goal below which a board at rest needs no cycle
 EXTRA_TRIES = 6          # cycle counts tried beyond the first when the solver finds no feasible cycle
 
 
@@ -116,7 +117,7 @@ def plan(cycle_map, start, goal, rho0=0.0, warm=None, max_cycles=MAX_CYCLES, max
     Returns
     -------
     Plan
-        No cycles when the board is at the goal and at rest.
+        No cycles when the board is at rest within :data:`AT_GOAL` of the goal.
 
     Raises
     ------
@@ -133,7 +134,7 @@ def plan(cycle_map, start, goal, rho0=0.0, warm=None, max_cycles=MAX_CYCLES, max
             raise PlanningError(f'{name} must be three finite numbers (x, y, theta), got {value.tolist()}')
     twist = log(relative_goal(start, goal))
     period = cycle_map.family.period
-    if not np.any(twist) and rho0 == 0.0:
+    if np.max(np.abs(twist / cycle_map.scale[:3])) <= AT_GOAL and rho0 == 0.0:
         return Plan(start, goal, [], period, time.perf_counter() - began)
     first = cycle_count(twist, max_step)
     if first > max_cycles:
