@@ -13,6 +13,7 @@ CONSOLE_SCRIPTS = [
     'plot_gait = snakeboard_gaits.console:plot_gait',
     'list_gaits = snakeboard_gaits.console:list_gaits',
     'reachable_set = snakeboard_gaits.console:reachable_set',
+    'plan_motion = snakeboard_gaits.console:plan_motion',
     'recorder = snakeboard_gaits.console:recorder',
     'record_experiment = snakeboard_gaits.console:record_experiment',
     'analyze_experiment = snakeboard_gaits.console:analyze_experiment',

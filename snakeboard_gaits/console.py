@@ -17,6 +17,7 @@ PROGRAMS = {
     'plot_gait': ('snakeboard_gaits.tools.plot_gait', True),
     'list_gaits': ('snakeboard_gaits.tools.list_gaits', True),
     'reachable_set': ('snakeboard_gaits.tools.reachable_set', True),
+    'plan_motion': ('snakeboard_gaits.tools.plan_motion', True),
     'analyze_experiment': ('snakeboard_gaits.tools.analyze_experiment', True),
     'animate_experiment': ('snakeboard_gaits.tools.animate_experiment', True),
     'identify_model': ('snakeboard_gaits.tools.identify_model', True),

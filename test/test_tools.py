@@ -98,3 +98,28 @@ def test_plot_gait_writes_a_picture_and_the_maps(tmp_path):
     run('plot_gait', '--maps', '--system', 'os', '--grid', '41', '-o', str(maps_png))
     for path in (gait_png, maps_png):
         assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and path.stat().st_size > 20000
+
+
+def test_plan_motion_json_ends_at_the_goal_and_its_cycles_are_the_generator_expressions(tmp_path):
+    png = tmp_path / 'plan.png'
+    out = json.loads(run('plan_motion', '--goal', '0.2', '-0.1', '0.5', '--start', '1', '1', '0.3', '--json',
+                         '--png', str(png)).stdout)
+    final = out['predicted_final']
+    np.testing.assert_allclose([final['x'], final['y'], final['theta']], [0.2, -0.1, 0.5], atol=1e-6)
+    assert len(out['cycles']) >= 1 and out['cycles'][-1]['predicted'] == final
+    cycle = out['cycles'][0]
+    gait = ExpressionGait(cycle['phi1'], cycle['phi2'], period=cycle['period'])
+    model = make_model('vis', **{k: load_parameters()[k] for k in ('m', 'j', 'R', 'H', 'm0', 'j0')})
+    moved = simulate(model, gait, singular_margin=None).final_pose
+    np.testing.assert_allclose(moved, [cycle['displacement'][k] for k in ('x', 'y', 'theta')], atol=1e-7)
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--goal', '5', '0', '0'], 'more than max_cycles = 60'),
+    (['--goal', 'nan', '0', '0'], 'three finite numbers'),
+    (['--goal', '0.1', '0', '0', '--period', '0'], '--period must be a positive'),
+])
+def test_plan_motion_refuses_what_it_cannot_plan_with_the_reason(args, message):
+    proc = run('plan_motion', *args, check=False)
+    assert proc.returncode == 2 and message in proc.stderr and 'Traceback' not in proc.stderr

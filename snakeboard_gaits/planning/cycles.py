@@ -223,10 +223,10 @@ def solve_cycle(cycle_map, request, rho0=0.0, warm=None, seeds=8):
     rho0 : float
         Scaled momentum at the cycle's start (0: the board at rest).
     warm : (n,), optional
-        Parameters to start Gauss-Newton from (the previous cycle's, in closed loop): when it
-        converges within the limits that solution is returned; otherwise the generic starts follow.
+        Parameters to start Gauss-Newton from (the previous cycle's, in closed loop): a re-plan, which
+        returns the first solution within the limits (the warm start's, else a generic start's).
     seeds : int
-        Generic starts; the least-effort solution within the limits among them is returned.
+        Generic starts; without ``warm`` the least-effort solution within the limits among them.
 
     Returns
     -------
@@ -259,8 +259,8 @@ def solve_cycle(cycle_map, request, rho0=0.0, warm=None, seeds=8):
         if excess > 1.0:
             tried.append(f'start {k} found one {excess:.3g} times its tightest limit')
             continue
-        if k == 0 and warm is not None:
-            return _cycle(cycle_map, p, rho0)        # re-planning: the warm start's neighbour will do
+        if warm is not None:
+            return _cycle(cycle_map, p, rho0)        # re-planning: the first solution will do, time counts
         found.append(p)
     if found:
         return _cycle(cycle_map, min(found, key=lambda p: p @ p), rho0)
