@@ -56,20 +56,25 @@ def main():
     print(f'  re-plan   : {percentiles(replan)}')
     model_params = {k: params[k] for k in INERTIAL}
     twin_params = {k: params[f'twin.{k}'] for k in INERTIAL}
+    print('closed loop vs open loop on the mismatched twin (mocap noise on), the same goals:')
     for _ in range(args.closed_loop_goals):
         distance, bearing, heading = rng.uniform(0.1, 0.5), rng.uniform(-np.pi, np.pi), rng.uniform(-np.pi, np.pi)
         goal = np.array([distance * np.cos(bearing), distance * np.sin(bearing), heading])
-        twin = Twin(vis_plant(**twin_params), rate=params['twin.mocap.rate'],
-                    position_noise=params['twin.mocap.position_noise'], angle_noise=params['twin.mocap.angle_noise'])
-        began = time.perf_counter()
-        run = drive_to_goal(model_params, limits, family, twin, goal)
-        wall = time.perf_counter() - began
-        planning = [c.planning_time for c in run.cycles]
-        error = run.error(run.true_final)
-        print(f'closed loop to {np.round(goal, 3).tolist()}: {len(run.cycles)} cycles, reached {run.reached}, '
-              f'error {error[0] * 1e3:.2f} mm / {error[1] * 1e3:.2f} mrad; wall {wall:.1f} s for '
-              f'{len(run.cycles) * family.period:.0f} s of motion; re-plans {percentiles(planning[1:] or [0])}')
-
+        for closed in (True, False):
+            twin = Twin(vis_plant(**twin_params), rate=params['twin.mocap.rate'],
+                        position_noise=params['twin.mocap.position_noise'],
+                        angle_noise=params['twin.mocap.angle_noise'])
+            began = time.perf_counter()
+            run = drive_to_goal(model_params, limits, family, twin, goal, closed_loop=closed)
+            wall = time.perf_counter() - began
+            error = run.error(run.true_final)
+            line = (f'  {"closed" if closed else "open  "} {np.round(goal, 3).tolist()}: {len(run.cycles)} cycles, '
+                    f'reached {run.reached}, error {error[0] * 1e3:7.2f} mm / {error[1] * 1e3:6.2f} mrad, '
+                    f'still rolling {run.cycles[-1].speed * 1e3:5.1f} mm/s; wall {wall:.1f} s for '
+                    f'{len(run.cycles) * family.period:.0f} s of motion')
+            if closed:
+                line += f'; re-plans {percentiles([c.planning_time for c in run.cycles[1:]] or [0])}'
+            print(line)
 
 if __name__ == '__main__':
     main()
