@@ -29,6 +29,10 @@ from .identify import identify
 JOINT_RATE = 100.0        # [Hz] joint samples fed to the twin (the bridge's feedback rate)
 SETTLE = 0.5              # [s] joints held at home after a cycle while the frames give pose and velocity
 TOLERANCE = (0.01, 0.05)  # [m, rad] the goal is reached within these
+# [m/s] slower than this the board counts as still: the line fit's velocity noise is ~0.5 mm/s at
+# robot.yaml's mocap noise and 0.5 s of 120 Hz frames, and 2 mm/s coasts 8 mm in a 4 s cycle, which
+# the next re-plan sees in the pose
+STILL_SPEED = 2e-3
 IDENTIFIED = ('j', 'm0', 'j0')   # what the closed loop re-fits (the mass scale m stays: it is not observable)
 
 
@@ -150,7 +154,8 @@ class GoalPursuit:
             distance, heading = goal_error(pose, self.goal)
             if distance <= self.tolerance[0] and heading <= self.tolerance[1]:
                 return self._finish(f'within {self.tolerance[0]} m and {self.tolerance[1]} rad', reached=True)
-            rho0 = momentum(self.cycle_map.model, self.family.home, pose, velocity)
+            moving = np.hypot(*np.asarray(velocity)[:2]) > STILL_SPEED
+            rho0 = momentum(self.cycle_map.model, self.family.home, pose, velocity) if moving else 0.0
             if not self._replan(pose, rho0):
                 return None
             self._queued = self.plan.cycles[:1]
@@ -168,6 +173,8 @@ class GoalPursuit:
         try:
             self.plan = plan(self.cycle_map, pose, self.goal, rho0=rho0, warm=self._warm)
             self._planning_time = self.plan.planning_time
+            if self.plan.cycles:        # the next plan's cycles from rest start from this one's
+                self._warm = self.plan.cycles[-1].cycle.params
         except PlanningError as error:
             self._finish(f'planning failed: {error}')
             return False
@@ -189,7 +196,6 @@ class GoalPursuit:
                              planning_time=self._planning_time)
         self._planning_time = 0.0
         self.run.cycles.append(record)
-        self._warm = step.cycle.params
         if self.identify_model and experiment is not None:
             fitted = identify([experiment], self.params)
             self.params.update({k: fitted.values[k] for k in IDENTIFIED})

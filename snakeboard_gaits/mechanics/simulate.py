@@ -95,9 +95,9 @@ def _final(result):
     return np.append(result['pose'][-1], result['rho'][-1])
 
 
-def _segment(model, gait, a, b, n, state):
-    """One segment on n nodes, and its error estimate: the difference of the final pose and rho to
-    the same quadrature on every other node (no further model evaluation).
+def _segment(model, gait, a, b, n, state, estimate=True):
+    """One segment on n nodes, and its error estimate (None unless ``estimate``): the difference of
+    the final pose and rho to the same quadrature on every other node (no further model evaluation).
 
     The n-node result is much closer to the truth than the (n+1)/2-node one both for analytic gaits
     (geometric convergence) and for gaits that are only a few times differentiable (algebraic
@@ -107,9 +107,11 @@ def _segment(model, gait, a, b, n, state):
     t = quadrature.nodes(a, b, n)
     r, rdot, _ = gait.evaluate(t)
     pt = model.evaluate_fast(r)
-    fine, coarse = (_nested(a, b, rdot[::k], pt.Sigma[::k], pt.beta[::k], pt.A[::k], pt.G[::k],
-                            **state) for k in (1, 2))
-    error = np.max(np.abs(_final(fine) - _final(coarse)))
+    fine = _nested(a, b, rdot, pt.Sigma, pt.beta, pt.A, pt.G, **state)
+    error = None
+    if estimate:
+        coarse = _nested(a, b, rdot[::2], pt.Sigma[::2], pt.beta[::2], pt.A[::2], pt.G[::2], **state)
+        error = np.max(np.abs(_final(fine) - _final(coarse)))
     return error, dict(t=t, r=r, rdot=rdot, p=fine['rho'] / pt.h, margin=pt.margin, **fine)
 
 
@@ -156,8 +158,8 @@ def simulate(model, gait, cycles=1, t_end=None, tol=1e-10, rho0=0.0, pose0=(0.0,
     for a, b in zip(edges[:-1], edges[1:]):
         n = _FIRST_NODES if nodes is None else int(nodes)
         while True:
-            error, piece = _segment(model, gait, a, b, n, state)
-            if error <= tol or nodes is not None:
+            error, piece = _segment(model, gait, a, b, n, state, estimate=nodes is None)
+            if nodes is not None or error <= tol:
                 break
             if n >= _MAX_NODES:
                 raise ConvergenceError(

@@ -33,10 +33,11 @@ from ..gaits.feasibility import violations
 from ..mechanics import ConvergenceError, SingularConfigurationError, simulate
 from .synthesis import length_scale
 
-SEARCH_TOL = 1e-9         # quadrature tolerance that sets the solver's node count
+SEARCH_TOL = 1e-8         # scaled quadrature accuracy the solver's node count is certified to
+FIRST_NODES, MAX_NODES = 33, 2049   # node counts the solver's quadrature may use
 JACOBIAN_STEP = 1e-7      # forward-difference step [rad] of the map's Jacobian
 TOLERANCE = 1e-8          # |request - achieved| per scaled output (m by the board's length, rad, ...)
-MAX_ITERATIONS = 25
+MAX_ITERATIONS = 40      # Gauss-Newton steps
 SEED_GAIN = 0.07          # scaled dx per rad^2 of effort-normalised amplitude at home (the family's x term)
 SEED_SIZE = (0.2, 1.2)    # [rad] smallest and largest amplitude of a generic start
 GRID = 200                # samples of a cycle on which the solver checks the limits
@@ -148,10 +149,11 @@ class CycleMap:
         self.t = np.linspace(0.0, family.period, GRID, endpoint=False)
         self._basis = [b.reshape(-1, family.size) for b in family.basis(self.t)]
         self._r_basis = family.basis(self.t)[0]
+        self._nodes = FIRST_NODES          # the latest certified node count: where the next search begins
 
-    def outcome(self, p, rho0=0.0, nodes=None, tol=SEARCH_TOL):
-        """(dx, dy, dtheta, rho_end) of one cycle from momentum ``rho0`` (unscaled): on ``nodes``
-        quadrature nodes, else adaptive to ``tol``."""
+    def outcome(self, p, rho0=0.0, nodes=None, tol=FINAL_TOL):
+        """(dx, dy, dtheta, rho_end) of one cycle from momentum ``rho0`` (unscaled), and the node count:
+        on ``nodes`` quadrature nodes, else adaptive to ``tol``."""
         res = simulate(self.model, self.family.gait(p), rho0=rho0, singular_margin=None, nodes=nodes, tol=tol)
         return np.append(res.final_pose, res.rho[-1]), res.t.size
 
@@ -162,42 +164,77 @@ class CycleMap:
         return np.stack([(self.scaled(p + JACOBIAN_STEP * e, rho0, nodes) - base) / JACOBIAN_STEP
                          for e in np.eye(self.family.size)], axis=1)
 
-    def newton(self, p, goal, rho0=0.0):
-        """Damped Gauss-Newton with minimum-norm steps from ``p`` towards the scaled ``goal``:
-        (p, max |residual|).
+    def node_count(self, p, rho0=0.0, start=FIRST_NODES):
+        """The fewest nodes n (33, 65, 129, ...: n -> 2 n - 1) on which the scaled outcome is within
+        SEARCH_TOL of that on 2 n - 1 nodes, searched from ``start`` down and up.
 
-        On the node count the adaptive quadrature takes at the start (finite differences need one
-        fixed quadrature); again on a larger count if the solution needs more nodes."""
+        The finer result is much more accurate than the coarser (spectral convergence), so the
+        difference is the coarser one's error: n nodes are certified to SEARCH_TOL. (The adaptive
+        simulation certifies its finer count instead, which here is one doubling, 2-4 times the
+        cost, more than the solver needs.)"""
+        def accurate(n):
+            return np.max(np.abs(self.scaled(p, rho0, n) - self.scaled(p, rho0, 2 * n - 1))) <= SEARCH_TOL
+
+        n = start
+        while n > FIRST_NODES and accurate((n + 1) // 2):
+            n = (n + 1) // 2
+        while not accurate(n):
+            if 2 * n - 1 > MAX_NODES:
+                raise ConvergenceError(f'the cycle map needs more than {MAX_NODES} nodes')
+            n = 2 * n - 1
+        return n
+
+    def newton(self, p, goal, rho0=0.0, secant=False):
+        """Damped Gauss-Newton with minimum-norm steps from ``p`` towards the scaled ``goal``:
+        (p, max |residual|). ``secant``: Broyden's updates between exact Jacobians (see :meth:`_newton`).
+
+        On a fixed node count (finite differences need one fixed quadrature), certified at the start
+        and again at the solution (more nodes, and the solve again, if it needs them)."""
         p = np.asarray(p, dtype=float)
+        nodes = self._nodes = self.node_count(p, rho0, self._nodes)
         for _ in range(3):
-            nodes = self.outcome(p, rho0)[1]
-            p, error = self._newton(p, goal, rho0, nodes)
-            if error > TOLERANCE or self.outcome(p, rho0)[1] <= nodes:
+            p, error = self._newton(p, goal, rho0, nodes, secant)
+            needed = self.node_count(p, rho0, nodes)
+            if error > TOLERANCE or needed <= nodes:
                 break
+            nodes = self._nodes = needed
         return p, error
 
-    def _newton(self, p, goal, rho0, nodes):
+    def _newton(self, p, goal, rho0, nodes, secant):
+        """Gauss-Newton steps, halved until the residual falls. With ``secant`` the Jacobian gets
+        Broyden's rank-one updates between finite-difference ones (one simulation a step instead of
+        n + 1; a full one again when a step does not lower the residual): for a re-plan, which
+        starts next to a solution. From a generic start exact Jacobians keep the steps minimum-norm
+        all the way, whose end is a low-effort solution (with secant steps one test request of ten
+        ended beyond the limits from every start)."""
         value = self.scaled(p, rho0, nodes)
         residual = value - goal
+        jacobian, fresh = self.jacobian(p, rho0, nodes, value), True
         for _ in range(MAX_ITERATIONS):
             error = np.max(np.abs(residual))
             if error <= TOLERANCE:
                 break
-            step = np.linalg.lstsq(self.jacobian(p, rho0, nodes, value), -residual, rcond=None)[0]
-            for _ in range(8):              # halve the step until the residual falls
-                trial = p + step
+            if not (secant or fresh):
+                jacobian, fresh = self.jacobian(p, rho0, nodes, value), True
+            step = np.linalg.lstsq(jacobian, -residual, rcond=None)[0]
+            for _ in range(8):
                 try:
-                    trial_value = self.scaled(trial, rho0, nodes)
+                    trial_value = self.scaled(p + step, rho0, nodes)
                 except (ConvergenceError, SingularConfigurationError):
                     step = step / 2.0
                     continue
                 if np.max(np.abs(trial_value - goal)) < error:
-                    p, value = trial, trial_value
-                    residual = value - goal
                     break
                 step = step / 2.0
             else:
-                break
+                if fresh:
+                    break                       # not even the exact Jacobian's direction helps
+                jacobian, fresh = self.jacobian(p, rho0, nodes, value), True
+                continue
+            if secant:
+                jacobian = jacobian + np.outer(trial_value - value - jacobian @ step, step) / (step @ step)
+            p, value, fresh = p + step, trial_value, False
+            residual = value - goal
         return p, float(np.max(np.abs(residual)))
 
     def excess(self, p):
@@ -248,7 +285,7 @@ def solve_cycle(cycle_map, request, rho0=0.0, warm=None, seeds=8):
     starts = ([] if warm is None else [np.asarray(warm, dtype=float)]) + _seeds(cycle_map, goal, seeds)
     for k, start in enumerate(starts):
         try:
-            p, error = cycle_map.newton(start, goal, rho0)
+            p, error = cycle_map.newton(start, goal, rho0, secant=warm is not None and k == 0)
         except (ConvergenceError, SingularConfigurationError) as err:
             tried.append(f'start {k}: {err}')
             continue
@@ -277,7 +314,7 @@ def _seeds(cycle_map, goal, count):
 
 
 def _cycle(cycle_map, p, rho0):
-    outcome = cycle_map.outcome(p, rho0, tol=FINAL_TOL)[0]
+    outcome = cycle_map.outcome(p, rho0)[0]
     return Cycle(params=p, gait=cycle_map.family.gait(p), rho0=float(rho0), displacement=outcome[:3],
                  rho_end=float(outcome[3]))
 
