@@ -21,19 +21,21 @@ def global_to_body(theta, g_dot):
     return body_to_global(-np.asarray(theta, dtype=float), g_dot)
 
 
+def _arc(w):
+    """sin(w)/w and (1 - cos(w))/w: the straight-line limit w -> 0 by their Taylor series below
+    |w| < 1e-4 (error below 1e-18)."""
+    if abs(w) < 1e-4:
+        return 1.0 - w * w / 6.0, w / 2.0 - w ** 3 / 24.0
+    return np.sin(w) / w, (1.0 - np.cos(w)) / w
+
+
 def exp(xi, dt=1.0):
     """Group exponential: the relative pose reached by holding body velocity ``xi`` for ``dt``.
 
-    Exact, including the straight-line limit omega -> 0 (series below |omega dt| < 1e-4).
+    Exact, including the straight-line limit omega -> 0.
     """
     v1, v2, w = (float(c) * dt for c in xi)
-    if abs(w) < 1e-4:
-        # Taylor series of sin(w)/w and (1 - cos(w))/w, error below 1e-18.
-        a = 1.0 - w * w / 6.0
-        b = w / 2.0 - w ** 3 / 24.0
-    else:
-        a = np.sin(w) / w
-        b = (1.0 - np.cos(w)) / w
+    a, b = _arc(w)
     return np.array([a * v1 - b * v2, b * v1 + a * v2, w])
 
 
@@ -41,13 +43,8 @@ def log(g):
     """Inverse of :func:`exp` (dt = 1): the body velocity held for a unit time that reaches ``g``,
     heading change taken as given (not wrapped)."""
     x, y, w = (float(c) for c in g)
-    if abs(w) < 1e-4:
-        a = 1.0 - w * w / 6.0
-        b = w / 2.0 - w ** 3 / 24.0
-    else:
-        a = np.sin(w) / w
-        b = (1.0 - np.cos(w)) / w
-    # exp's (x, y) = [[a, -b], [b, a]] (v1, v2); that matrix is a rotation-scaling, inverted in closed form
+    a, b = _arc(w)
+    # exp's (x, y) = [[a, -b], [b, a]] (v1, v2): a rotation-scaling, inverted in closed form
     d = a * a + b * b
     return np.array([(a * x + b * y) / d, (a * y - b * x) / d, w])
 
