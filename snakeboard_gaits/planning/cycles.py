@@ -40,6 +40,7 @@ TOLERANCE = 1e-8          # |request - achieved| per scaled output (m by the boa
 MAX_ITERATIONS = 40      # Gauss-Newton steps
 SEED_GAIN = 0.07          # scaled dx per rad^2 of effort-normalised amplitude at home (the family's x term)
 SEED_SIZE = (0.2, 1.2)    # [rad] smallest and largest amplitude of a generic start
+CONTINUATION = (0.25, 0.5, 0.75, 1.0)   # steps of a continued warm start (CycleMap.continued)
 GRID = 200                # samples of a cycle on which the solver checks the limits
 FINAL_TOL = 1e-11         # quadrature tolerance of the displacement reported for a solution
 
@@ -200,6 +201,18 @@ class CycleMap:
             nodes = self._nodes = needed
         return p, error
 
+    def continued(self, p, goal, rho0=0.0):
+        """Newton along the line from what ``p`` gives now to ``goal``, in CONTINUATION steps: for a
+        warm start that solves another request, or the same one on the model before it was
+        re-identified (then a direct solve can stop short: the model moved the request by half)."""
+        here = self.scaled(p, rho0, self.node_count(p, rho0, self._nodes))
+        error = np.inf
+        for fraction in CONTINUATION:
+            p, error = self.newton(p, here + fraction * (goal - here), rho0, secant=True)
+            if error > TOLERANCE:
+                break
+        return p, error
+
     def _newton(self, p, goal, rho0, nodes, secant):
         """Gauss-Newton steps, halved until the residual falls. With ``secant`` the Jacobian gets
         Broyden's rank-one updates between finite-difference ones (one simulation a step instead of
@@ -285,7 +298,10 @@ def solve_cycle(cycle_map, request, rho0=0.0, warm=None, seeds=8):
     starts = ([] if warm is None else [np.asarray(warm, dtype=float)]) + _seeds(cycle_map, goal, seeds)
     for k, start in enumerate(starts):
         try:
-            p, error = cycle_map.newton(start, goal, rho0, secant=warm is not None and k == 0)
+            rewarm = warm is not None and k == 0
+            p, error = cycle_map.newton(start, goal, rho0, secant=rewarm)
+            if rewarm and error > TOLERANCE:
+                p, error = cycle_map.continued(start, goal, rho0)
         except (ConvergenceError, SingularConfigurationError) as err:
             tried.append(f'start {k}: {err}')
             continue
