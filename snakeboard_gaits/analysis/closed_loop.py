@@ -88,6 +88,22 @@ def settled_state(t, poses, t_end, window=SETTLE):
     return coefficients[0], coefficients[1]
 
 
+def experiment_from_samples(joints, frames):
+    """The :class:`Experiment` :meth:`GoalPursuit.cycle_done` identifies from, out of samples as a node
+    buffers them: ``joints`` rows (t, phi1, phi2, phi1_dot, phi2_dot), ``frames`` rows (t, x, y, theta),
+    in arrival order. Each is put in time order with repeated stamps dropped (messages may arrive out
+    of order) and the headings unwrapped (a frame's yaw comes wrapped to [-pi, pi])."""
+    def ordered(rows, width):
+        rows = np.asarray(rows, dtype=float).reshape(-1, width)
+        rows = rows[np.argsort(rows[:, 0], kind='stable')]
+        return rows[np.concatenate([[True], np.diff(rows[:, 0]) > 0])] if len(rows) else rows
+
+    joints, frames = ordered(joints, 5), ordered(frames, 4)
+    poses = np.column_stack([frames[:, 1:3], np.unwrap(frames[:, 3])])
+    return Experiment(joints=JointSeries(joints[:, 0], joints[:, 1:3], joints[:, 3:5]),
+                      measured=PoseSeries(frames[:, 0], poses))
+
+
 def momentum(model, home, pose, velocity):
     """The scaled momentum that makes the model at rest at ``home`` move with the global ``velocity``:
     xi = G rho there, so rho is the least-squares solution of that (one unknown)."""

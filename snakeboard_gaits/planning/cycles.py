@@ -105,14 +105,15 @@ class RestToRestFamily:
 
     def expressions(self, p):
         """phi1(t), phi2(t) as expressions of the gait generator's whitelist (t in s), exact to 17 digits."""
-        sin_coeffs, cos_coeffs, offset = self.coefficients(p)
-        w = self.omega
+        # Python floats: numpy >= 2 writes a numpy scalar's repr as 'np.float64(...)', which the whitelist refuses.
+        sin_coeffs, cos_coeffs, offset = (np.asarray(c).tolist() for c in self.coefficients(p))
+        w = float(self.omega)
         out = []
         for i in range(2):
             terms = [f'{offset[i]!r}']
             for k in range(self.degree):
-                terms.append(f'{sin_coeffs[i, k]!r}*sin({(k + 1) * w!r}*t)')
-                terms.append(f'{cos_coeffs[i, k]!r}*cos({(k + 1) * w!r}*t)')
+                terms.append(f'{sin_coeffs[i][k]!r}*sin({(k + 1) * w!r}*t)')
+                terms.append(f'{cos_coeffs[i][k]!r}*cos({(k + 1) * w!r}*t)')
             out.append(' + '.join(terms).replace('+ -', '- '))
         return tuple(out)
 
