@@ -21,6 +21,7 @@ CONSOLE_SCRIPTS = [
     'run_experiment = snakeboard_gaits.console:run_experiment',
     'gait_generator = snakeboard_gaits.console:gait_generator',
     'estimator = snakeboard_gaits.console:estimator',
+    'motion_planner = snakeboard_gaits.console:motion_planner',
     'plant_sim = snakeboard_gaits.console:plant_sim',
     'board_visualizer = snakeboard_gaits.console:board_visualizer',
     'can_bridge_node = snakeboard_gaits.console:can_bridge_node',

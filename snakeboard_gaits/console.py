@@ -25,6 +25,7 @@ PROGRAMS = {
     'run_experiment': ('snakeboard_gaits.tools.run_experiment', True),
     'gait_generator': ('snakeboard_gaits.nodes.gait_generator', False),
     'estimator': ('snakeboard_gaits.nodes.estimator', False),
+    'motion_planner': ('snakeboard_gaits.nodes.motion_planner', False),
     'plant_sim': ('snakeboard_gaits.nodes.plant_sim', False),
     'board_visualizer': ('snakeboard_gaits.nodes.board_visualizer', False),
     'can_bridge_node': ('snakeboard_gaits.nodes.can_bridge', False),

@@ -197,6 +197,10 @@ def finite(value):
     return None if math.isfinite(value) else f'must be finite, got {value}'
 
 
+def flag(value):
+    return None if isinstance(value, bool) else f'must be true or false, got {value!r}'
+
+
 def one_of(*choices):
     """A check that accepts only ``choices``."""
     return lambda value: None if value in choices else f'must be one of {list(choices)}, got {value!r}'

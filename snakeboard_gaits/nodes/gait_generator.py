@@ -21,7 +21,7 @@ from snakeboard_gaits.gaits.feasibility import Limits
 from snakeboard_gaits.gaits.scheduler import InfeasibleMotionError, SetpointScheduler
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS, LATCHED_QOS, ROBOT,
                                            SETPOINT_QOS, JointMessageError, Param, Rejections, ValidatedParameters,
-                                           build_model, diagnostic_status, finite_list, integer, match_joints,
+                                           build_model, diagnostic_status, finite_list, flag, integer, match_joints,
                                            non_negative, ns_stamp, number, number_list, positive, publish_diagnostics,
                                            run, trigger_service)
 
@@ -37,10 +37,6 @@ SETPOINTS_PER_PERIOD = 20
 SETPOINTS_PER_RAMP = 4
 MAX_PERIOD = 1e6           # s (11.6 days): no cycle or ramp is longer; whole cycles fit the schedule
 BRIDGE_STATE = 'can_bridge/state'
-
-
-def flag(value):
-    return None if isinstance(value, bool) else f'must be true or false, got {value!r}'
 
 
 def rate_check(value):
