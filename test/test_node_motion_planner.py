@@ -16,6 +16,7 @@ from std_srvs.srv import Trigger
 from snakeboard_gaits.drives.sim.lockstep import SimClock
 from snakeboard_gaits.mechanics.se2 import quaternion_to_yaw, yaw_to_quaternion
 from snakeboard_gaits.nodes.common import DIAGNOSTICS_QOS, JOINT_STATE_QOS, PATH_QOS, SETPOINT_QOS
+from snakeboard_gaits.nodes.estimator import Estimator
 from snakeboard_gaits.nodes.gait_generator import GaitGenerator
 from snakeboard_gaits.nodes.motion_planner import MotionPlanner
 from snakeboard_gaits.nodes.plant_sim import PlantSim
@@ -78,12 +79,12 @@ class BridgeStandIn(Node):
 
 
 class Chain:
-    """Bridge stand-in, GaitGenerator, PlantSim (optional) and MotionPlanner on a simulated clock
+    """Bridge stand-in, GaitGenerator, PlantSim and/or Estimator, and MotionPlanner on a simulated clock
     (nodes/sim_time.py): time waits for the planner's seconds of identification and planning, as
     separate processes would not need, so the twin sees the joints without gaps however busy the
     machine is. The harness's node (wall clock, its own thread) publishes goals and collects."""
 
-    def __init__(self, harness, generator=None, plant=True, **planner):
+    def __init__(self, harness, generator=None, plant=True, estimator=False, **planner):
         self.harness = harness
         sim = [Parameter('use_sim_time', value=True)]
         context = harness.context
@@ -93,6 +94,7 @@ class Chain:
         self.planner = MotionPlanner(context=context, parameter_overrides=sim + overrides({'period': 2.0, **planner}))
         self.nodes = [BridgeStandIn(context=context, parameter_overrides=sim), self.generator, self.planner]
         self.nodes += [self.plant] if plant else []
+        self.nodes += [Estimator(context=context, parameter_overrides=sim)] if estimator else []
         self.diagnostics = harness.collect(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self.paths = harness.collect(Path, 'planned_path', PATH_QOS)
         self.goals = harness.node.create_publisher(PoseStamped, 'goal_pose', 10)
@@ -159,7 +161,6 @@ def test_goal_in_another_frame_or_not_finite_is_refused_and_nothing_moves(harnes
     assert not setpoints and not chain.paths            # nothing commanded, nothing planned
 
 
-@pytest.mark.slow
 def test_closed_loop_drives_the_twin_to_the_goal(harness, chain):
     chain = chain()
     chain.send_goal(*GOAL)
@@ -178,7 +179,6 @@ def test_closed_loop_drives_the_twin_to_the_goal(harness, chain):
     assert abs(quaternion_to_yaw(end.orientation) - GOAL[2]) < 1e-6
 
 
-@pytest.mark.slow
 def test_cancel_stops_the_generator_and_reports_cancelled(harness, chain):
     chain = chain()
     chain.send_goal(0.1, 0.05, 0.3)
@@ -194,7 +194,6 @@ def test_cancel_stops_the_generator_and_reports_cancelled(harness, chain):
     assert chain.call('/motion_planner/cancel').message.startswith('no goal to cancel')
 
 
-@pytest.mark.slow
 def test_a_start_the_interlock_refuses_abandons_the_goal_with_its_reason(harness, chain):
     chain = chain(generator={'require_bridge': True})
     chain.send_goal(*GOAL)
@@ -202,3 +201,50 @@ def test_a_start_the_interlock_refuses_abandons_the_goal_with_its_reason(harness
     chain.until(lambda: planner_status(chain.diagnostics).get('state') == 'failed', DISCOVERY, 'diagnostics: failed')
     assert 'no state from the CAN bridge yet' in planner_status(chain.diagnostics)['last_event']
     assert not chain.generator._scheduler.active        # nothing commanded
+
+
+def in_gait(generator):
+    scheduler = generator._scheduler
+    return scheduler.active and scheduler.sample(generator._now()).phase == 'gait'
+
+
+def true_error(chain, goal):
+    pose = chain.plant._twin.pose
+    return math.hypot(pose[0] - goal[0], pose[1] - goal[1]), abs(pose[2] - goal[2])
+
+
+def test_a_new_goal_while_a_cycle_runs_is_pursued_from_where_it_ends(harness, chain):
+    chain = chain()
+    chain.send_goal(0.1, 0.05, 0.3)
+    chain.until(lambda: in_gait(chain.generator), 20.0, 'the first cycle in its gait')
+    second = (0.1, 0.04, 0.15)
+    chain.send_goal(*second)
+    assert 'pursued from where the current cycle ends' in chain.planner._last_event
+    assert chain.state() == 'running' and in_gait(chain.generator)        # the cycle goes on
+    chain.until(lambda: chain.state() != 'running', 60.0, 'the end of the pursuit')
+    distance, heading = true_error(chain, second)
+    run = chain.planner.pursuit.run
+    assert chain.state() == 'reached' and tuple(run.goal) == second, chain.planner._last_event
+    assert distance <= 0.01 and heading <= 0.05
+    assert [p.poses[-1].pose.position.x for p in chain.paths][-1] == pytest.approx(second[0], abs=1e-6)
+
+
+def test_a_cycle_the_generator_interrupts_abandons_the_goal(harness, chain):
+    chain = chain()
+    chain.send_goal(0.1, 0.05, 0.3)
+    chain.until(lambda: in_gait(chain.generator), 20.0, 'the first cycle in its gait')
+    assert chain.call('/gait_generator/stop').success                      # someone else stops it
+    chain.until(lambda: chain.state() != 'running', 5.0, 'the interruption noticed')
+    assert chain.state() == 'failed'
+    event = chain.planner._last_event
+    assert 'interrupted the cycle (ramp_out): stopped' in event or 'interrupted the cycle (holding): stopped' in event
+
+
+def test_without_motion_capture_the_estimators_prediction_is_used(harness, chain):
+    chain = chain(plant=False, estimator=True)
+    chain.send_goal(*GOAL)
+    chain.until(lambda: chain.state() != 'running', 30.0, 'the end of the pursuit')
+    chain.until(lambda: planner_status(chain.diagnostics).get('state') != 'running', DISCOVERY, 'diagnostics')
+    status = planner_status(chain.diagnostics)
+    assert status['state'] == 'reached' and status['pose_source'] == 'predicted', status
+    assert 'm0=0,' in status['model']          # not re-identified from the model's own prediction
