@@ -1,5 +1,5 @@
-"""The robot: gait generator, CAN bridge, estimator and board visualizer on config/robot.yaml (+ each
-node's file); robot_state_publisher with the board's URDF where it is installed.
+"""The robot: gait generator, CAN bridge, estimator, motion planner and board visualizer on
+config/robot.yaml (+ each node's file); robot_state_publisher with the board's URDF where it is installed.
 
     ros2 launch snakeboard_gaits robot.launch.py gait:=KD_VS_1 can_channel:=can0 record:=true rviz:=true
 
@@ -54,6 +54,9 @@ def nodes(context):
              parameters=[robot, *user, {**bus, 'autostart': sim}]),
         Node(package=PACKAGE, executable='estimator', name='estimator',
              parameters=[robot, os.path.join(config, 'estimator.yaml'), *user]),
+        # idle until a goal_pose arrives (RViz's 2D Goal Pose); then it drives the gait generator
+        Node(package=PACKAGE, executable='motion_planner', name='motion_planner',
+             parameters=[robot, os.path.join(config, 'motion_planner.yaml'), *user]),
         # motor_sim is a plain program (no ROS): the same robot file and bus as arguments
         ExecuteProcess(cmd=[PathJoinSubstitution([FindPackagePrefix(PACKAGE), 'lib', PACKAGE, 'motor_sim']),
                             '--config', robot, '--interface', bus['can_interface'], '--channel',

@@ -35,6 +35,7 @@ from snakeboard_gaits.nodes.can_bridge import CanBridgeNode
 from snakeboard_gaits.nodes.common import COMMON_PARAMETERS, MEASURED_POSE_QOS, stamp_ns
 from snakeboard_gaits.nodes.estimator import Estimator
 from snakeboard_gaits.nodes.gait_generator import GaitGenerator
+from snakeboard_gaits.nodes.motion_planner import MotionPlanner
 from snakeboard_gaits.nodes.plant_sim import PlantSim
 from snakeboard_gaits.nodes.recorder import Recorder
 from snakeboard_gaits.plant import vis_plant
@@ -46,7 +47,8 @@ LAUNCH = REPO / 'launch'
 # Each node with the package files the launch files give it, in their order.
 NODES = {'gait_generator': (GaitGenerator, ['gait_generator.yaml']), 'estimator': (Estimator, ['estimator.yaml']),
          'can_bridge': (CanBridgeNode, []), 'plant_sim': (PlantSim, []), 'recorder': (Recorder, []),
-         'board_visualizer': (BoardVisualizer, ['board_visualizer.yaml'])}
+         'board_visualizer': (BoardVisualizer, ['board_visualizer.yaml']),
+         'motion_planner': (MotionPlanner, ['motion_planner.yaml'])}
 # Values that differ from every package default and are valid together (the generic rules below
 # cannot know a name list or an enumeration).
 SPECIAL = {'system': 'os', 'gait': 'KD_OS_1', 'joint_names': ['front', 'rear'], 'phi1': 'pi/8*sin(t)',
@@ -55,7 +57,8 @@ SPECIAL = {'system': 'os', 'gait': 'KD_OS_1', 'joint_names': ['front', 'rear'], 
            'can_channel': 'vcan9', 'can.cia402.master_id': 100, 'can_node_ids': [3, 4],
            'transmission.direction': [-1, -1], 'transmission.encoder_counts_per_rev': [4096, 4096],
            'can.odrive.endpoint_ids': [1, 2, 3, 4, 5], 'home': [0.1, -0.1], 'initial_pose': [1.0, 2.0, 0.5],
-           'topics': ['/joint_states'], 'odom_frame': 'map', 'base_frame': 'base', 'twin.frame_id': 'world'}
+           'topics': ['/joint_states'], 'odom_frame': 'map', 'base_frame': 'base', 'twin.frame_id': 'world',
+           'generator': 'other_generator'}
 
 
 def different(name, value, tmp_path):
@@ -161,7 +164,7 @@ def test_robot_launch_arguments_and_params_file_reach_every_node(harness, launch
     mine = tmp_path / 'my_robot.yaml'
     mine.write_text(yaml.dump({'/**': {'ros__parameters': {'limits': {'velocity': 3.0}, 'ramp_time': 3.0,
                                                            'max_gap': 0.2, 'can': {'control_rate': 250.0},
-                                                           'marker_rate': 20.0}}}))
+                                                           'marker_rate': 20.0, 'settle': 0.8}}}))
     run = launched('robot.launch.py', {'gait': 'KD_VS_3', 'can_interface': 'virtual', 'can_channel': 'launch-test',
                                        'can_bitrate': '500000', 'params_file': str(mine)})
     generator = param_get(harness, '/gait_generator', ['gait', 'autostart', 'ramp_time', 'limits.velocity'],
@@ -177,6 +180,9 @@ def test_robot_launch_arguments_and_params_file_reach_every_node(harness, launch
     visualizer = param_get(harness, '/board_visualizer', ['marker_rate', 'line_width'], timeout=30.0)
     line_width = load_parameters(CONFIG / 'board_visualizer.yaml')['line_width']
     assert visualizer == {'marker_rate': 20.0, 'line_width': line_width}
+    planner = param_get(harness, '/motion_planner', ['settle', 'period', 'limits.velocity'], timeout=30.0)
+    assert planner == {'settle': 0.8, 'period': load_parameters(CONFIG / 'motion_planner.yaml')['period'],
+                       'limits.velocity': 3.0}
     output = run.ctrl_c()
     reports = process_reports(output)
     assert reports and set(reports.values()) == {'finished cleanly'}, output
@@ -295,7 +301,7 @@ def test_sim_launch_runs_the_named_gait_and_ctrl_c_ends_every_process_cleanly(ha
         (moved, expected, run.output()[-3000:])
     output = run.ctrl_c(then=signal.SIGINT, delay=0.05)
     reports = process_reports(output)
-    assert len(reports) == 7 and set(reports.values()) == {'finished cleanly'}, output[-4000:]
+    assert len(reports) == 8 and set(reports.values()) == {'finished cleanly'}, output[-4000:]
     assert 'Traceback' not in output, output[-4000:]
     final = [line for line in output.splitlines() if 'motor_sim: final' in line]
     assert final and 'fault' not in final[-1] and final[-1].count('stopped') == 2, final
@@ -345,7 +351,7 @@ def test_every_long_running_program_exits_zero_on_the_signals_launch_sends(patte
 
 
 # ---- static checks of what the launch files name -------------------------------------------------
-@pytest.mark.parametrize('node', ['gait_generator', 'estimator', 'board_visualizer'])
+@pytest.mark.parametrize('node', ['gait_generator', 'estimator', 'board_visualizer', 'motion_planner'])
 def test_package_files_set_only_declared_parameters_with_valid_values(node):
     """rclpy ignores a name no node declares: a typo in a package file would pass unnoticed."""
     node_class, (file_name,) = NODES[node]
@@ -442,7 +448,7 @@ def test_robot_flow_with_reference_drives_runs_a_gait_and_ends_cleanly(harness, 
             assert not refused.success and 'estop' in refused.message, refused.message
             output = run.ctrl_c(then=signal.SIGINT, delay=0.05)
             reports = process_reports(output)
-            assert len(reports) == 4 and set(reports.values()) == {'finished cleanly'}, output[-4000:]
+            assert len(reports) == 5 and set(reports.values()) == {'finished cleanly'}, output[-4000:]
             assert 'Traceback' not in output, output[-4000:]
             status = reference_drive_status(drives)
             assert all(('switch on disabled' in line or 'ready to switch on' in line) and 'error 0x0000' in line
