@@ -3,6 +3,8 @@ chain (a GaitGenerator whose setpoints a stand-in bridge feeds back as joint_sta
 twin: full dynamics, motion-capture noise, a centre-link mass the planner's model lacks) driven to a
 goal in closed loop, cancelled, and refused by the generator's interlock."""
 import math
+import subprocess
+import sys
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -201,6 +203,13 @@ def test_a_start_the_interlock_refuses_abandons_the_goal_with_its_reason(harness
     chain.until(lambda: planner_status(chain.diagnostics).get('state') == 'failed', DISCOVERY, 'diagnostics: failed')
     assert 'no state from the CAN bridge yet' in planner_status(chain.diagnostics)['last_event']
     assert not chain.generator._scheduler.active        # nothing commanded
+
+
+def test_help_lists_the_parameters():
+    result = subprocess.run([sys.executable, '-m', 'snakeboard_gaits.nodes.motion_planner', '--help'],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert 'goal_pose' in result.stdout and 'pose_timeout' in result.stdout and 'tolerance_heading' in result.stdout
 
 
 def in_gait(generator):

@@ -401,3 +401,7 @@ class MotionPlanner(Node):
 def main(args=None):
     """Console entry point: ``motion_planner [--ros-args ...]``."""
     return run(MotionPlanner, args)
+
+
+if __name__ == '__main__':
+    main()
