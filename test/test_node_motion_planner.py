@@ -257,3 +257,12 @@ def test_without_motion_capture_the_estimators_prediction_is_used(harness, chain
     status = planner_status(chain.diagnostics)
     assert status['state'] == 'reached' and status['pose_source'] == 'predicted', status
     assert 'm0=0,' in status['model']          # not re-identified from the model's own prediction
+
+
+def test_a_generator_running_a_gait_of_its_own_is_not_taken_over(harness, chain):
+    chain = chain(generator={'autostart': True})           # the named gait until stopped, as sim.launch.py
+    chain.until(lambda: 'gait' in generator_phases(chain.diagnostics), 10.0, 'the generator in its gait')
+    chain.send_goal(*GOAL)
+    chain.until(lambda: chain.state() != 'running', 20.0, 'the goal abandoned')
+    assert chain.state() == 'failed' and 'runs a gait of its own (gait): stop it first' in chain.planner._last_event
+    assert chain.generator.params['phi1'] == '' and chain.generator._gait.name == 'KD_VS_1'    # untouched

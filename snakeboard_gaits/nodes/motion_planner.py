@@ -104,6 +104,8 @@ class MotionPlanner(Node):
         self._cycle = None            # (phase 0 stamp, end stamp, reply received) of the cycle started last
         self._generation = 0          # bumped when a goal ends: later replies belong to no goal
         self._pending = None          # a goal received while a cycle ran
+        self._generator_motion = None # (stamp, phase, last_event) of the generator's newest diagnostics
+        self._ours_until_ns = 0       # until when a motion of the generator was ours (a cycle's end, a stop)
         self._origin_ns = 0
         self._joints, self._frames, self._newest = [], {'measured': [], 'predicted': []}, {}
         self._source = 'measured'
@@ -200,6 +202,10 @@ class MotionPlanner(Node):
 
     def _between_cycles(self, t_end_ns):
         """The settled state at ``t_end_ns``: close the cycle just run, switch goal, start the next."""
+        motion = self._generator_motion
+        if motion is not None and motion[0] > self._ours_until_ns and motion[1] in MOVING_PHASES:
+            # new gait parameters would switch a running gait over to the cycle: not ours to take
+            return self._fail(f'{self._generator} runs a gait of its own ({motion[1]}): stop it first')
         state = self._settled_state(t_end_ns)
         if state is None:
             return self._fail(f'fewer than three poses in the last {self.params["settle"]:g} s on measured_pose '
@@ -244,8 +250,8 @@ class MotionPlanner(Node):
             return self._fail(f'{self._generator} offers no set_parameters_atomically and start services: '
                               'is it running under that name?')
         phi1, phi2 = self.pursuit.family.expressions(step.cycle.params)
-        values = {'phi1': phi1, 'phi2': phi2, 'expression_period': float(self.params['period']), 'period': 0.0,
-                  'cycles': 1}
+        values = {'phi1': phi1, 'phi2': phi2, 'expression_period': float(self.pursuit.family.period),
+                  'period': 0.0, 'cycles': 1}
         request = SetParametersAtomically.Request(
             parameters=[Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
         self._request(self._set_client, request, 'configuring', self._on_configured)
@@ -267,32 +273,37 @@ class MotionPlanner(Node):
         response = future.result()
         if generation != self._generation:
             if response.success:                # started for a goal already dropped (cancelled meanwhile)
+                self._ours_until_ns = self._now_ns()
                 self._stop_generator()
             return
-        match = START_REPLY.search(response.message) if response.success else None
-        if match is None:
+        if not response.success:
             return self._fail(f'{self._generator}/start: {response.message}')
+        match = START_REPLY.search(response.message)
+        if match is None:
+            self._stop_generator()
+            return self._fail(f'{self._generator}/start did not say when the cycle begins: {response.message}')
         phase0 = int(match.group(1))
-        end = phase0 + int(round(self.params['period'] * 1e9))
-        self._cycle = (phase0, end, self._now_ns())
+        end = phase0 + int(round(self.pursuit.family.period * 1e9))
+        self._cycle, self._ours_until_ns = (phase0, end, self._now_ns()), end
         self._settle_until(end + self._settle_ns())
         run = self.pursuit.run
         self._event(DiagnosticStatus.OK, f'cycle {len(run.cycles) + 1} started')
 
     def _on_diagnostics(self, msg):
-        """A cycle the generator interrupts (bridge left enabled, last gate, a stop) ends the goal."""
+        """Keep the generator's newest phase; a cycle it interrupts (bridge left enabled, last gate, a
+        stop from elsewhere) ends the goal."""
+        values = next(({kv.key: kv.value for kv in status.values} for status in msg.status
+                       if status.name == self._generator_status), None)
+        if values is None:
+            return
+        stamp = stamp_ns(msg.header.stamp)
+        self._generator_motion = (stamp, values.get('phase'), values.get('last_event', ''))
         if self._stage != 'settling' or self._cycle is None:
             return
-        phase0, end, replied = self._cycle
-        stamp = stamp_ns(msg.header.stamp)
-        if not replied <= stamp < end:
-            return
-        for status in msg.status:
-            if status.name == self._generator_status:
-                values = {kv.key: kv.value for kv in status.values}
-                if values.get('phase') not in MOVING_PHASES:
-                    self._fail(f'{self._generator} interrupted the cycle ({values.get("phase")}): '
-                               f'{values.get("last_event", "")}')
+        _, end, replied = self._cycle
+        phase, event = self._generator_motion[1:]
+        if replied <= stamp < end and phase not in MOVING_PHASES:
+            self._fail(f'{self._generator} interrupted the cycle ({phase}): {event}')
 
     def _stop_generator(self):
         if not self._stop_client.service_is_ready():
@@ -308,6 +319,8 @@ class MotionPlanner(Node):
 
     def _end(self, state, level, text, log=True):
         """The goal is over: say so once, forget its measurements, ignore the requests still out."""
+        if self._cycle is not None or self._stage in ('configuring', 'starting'):
+            self._ours_until_ns = self._now_ns()        # a motion from now on is not ours (stopped or dropped)
         self.state, self._stage, self._cycle, self._pending = state, None, None, None
         self._generation += 1
         self._joints, self._frames = [], {'measured': [], 'predicted': []}
