@@ -16,11 +16,11 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from snakeboard_gaits.drives.sim.lockstep import SimClock
-from snakeboard_gaits.mechanics.se2 import quaternion_to_yaw, yaw_to_quaternion
+from snakeboard_gaits.mechanics.se2 import quaternion_to_yaw
 from snakeboard_gaits.nodes.common import DIAGNOSTICS_QOS, JOINT_STATE_QOS, PATH_QOS, SETPOINT_QOS
 from snakeboard_gaits.nodes.estimator import Estimator
 from snakeboard_gaits.nodes.gait_generator import GaitGenerator
-from snakeboard_gaits.nodes.motion_planner import MotionPlanner
+from snakeboard_gaits.nodes.motion_planner import MotionPlanner, goal_message
 from snakeboard_gaits.nodes.plant_sim import PlantSim
 from snakeboard_gaits.nodes.sim_time import SimulatedTime
 
@@ -33,14 +33,6 @@ STEP = 0.005                   # [s] simulated time per step: the generator's se
 
 def overrides(values):
     return [Parameter(name, value=value) for name, value in values.items()]
-
-
-def goal_message(x, y, theta, frame='odom'):
-    msg = PoseStamped()
-    msg.header.frame_id = frame
-    msg.pose.position.x, msg.pose.position.y = float(x), float(y)
-    yaw_to_quaternion(theta, msg.pose.orientation)
-    return msg
 
 
 def planner_status(diagnostics):

@@ -74,6 +74,15 @@ PLANNER_PARAMETERS = [
 ]
 
 
+def goal_message(x, y, theta, frame_id='odom'):
+    """A goal_pose message, as RViz's 2D Goal Pose tool sends one (unstamped)."""
+    msg = PoseStamped()
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+    yaw_to_quaternion(float(theta), msg.pose.orientation)
+    return msg
+
+
 def planar(msg):
     """(x, y, theta) of a PoseStamped, or None when a value is not finite."""
     position, q = msg.pose.position, msg.pose.orientation
