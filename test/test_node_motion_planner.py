@@ -102,7 +102,7 @@ class Chain:
     def send_goal(self, *goal, frame='odom'):
         """Publish a goal and run the chain until the planner has taken it in."""
         before = self.planner._last_event
-        self.goals.publish(goal_message(*goal, frame=frame))
+        self.goals.publish(goal_message(*goal, frame_id=frame))
         self.time.until(lambda: self.planner._last_event != before, DISCOVERY, 'the goal received')
 
     def until(self, predicate, timeout, what):
