@@ -84,6 +84,25 @@ def test_start_from_measured_enters_the_gait_exactly_and_never_jumps():
     assert scheduler.sample(t_gait + 2.5 * gait.period).cycle == 2
 
 
+def test_a_start_whose_checks_took_long_begins_when_they_are_done_not_in_the_past():
+    # The generator asks at t = 5; the checks end at 6.2 (a busy machine). Begun at 5, the first
+    # setpoint published (at 6.2) would be 1.2 s into the ramp: a jump from the hold. Begun at 6.2,
+    # the stream from the old hold on is continuous and the whole ramp runs.
+    scheduler = SetpointScheduler(LIMITS, ramp_time=1.0)
+    hold = np.array([0.3, -0.2])
+    scheduler.hold(0.0, hold)
+    gait = circle(period=2.0)
+    t_gait = scheduler.start(5.0, gait, cycles=1, ready=lambda: 6.2)
+    assert scheduler.begins == pytest.approx(6.2) and t_gait == pytest.approx(6.2 + 1.0)
+    times, r, rdot, phases = stream(scheduler, 6.2, t_gait + gait.period + 5.0)
+    np.testing.assert_allclose(r[0], hold, atol=1e-12)
+    assert phases[0] == 'ramp_in' and phases[-1] == 'holding'
+    assert_continuous(np.vstack([hold, r]), np.vstack([np.zeros(2), rdot]))
+    # A switch keeps its time: its start state is the running gait's at t, which moves on.
+    t_second = scheduler.start(t_gait + 0.5, circle(0.6, period=2.0), ready=lambda: t_gait + 9.0)
+    assert scheduler.begins == pytest.approx(t_gait + 0.5) and t_second < t_gait + 9.0
+
+
 def test_cycles_end_on_a_ramp_to_home_and_hold():
     home = np.array([0.1, -0.1])
     scheduler = SetpointScheduler(LIMITS, home=home, ramp_time=1.0)

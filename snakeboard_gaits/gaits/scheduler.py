@@ -8,6 +8,7 @@ velocity or acceleration. Every segment is checked against the joint limits befo
 feasible is refused and the current plan is kept. :meth:`SetpointScheduler.emit` checks each sample
 once more before it goes out. Pure: no ROS.
 """
+import copy
 from typing import NamedTuple
 
 import numpy as np
@@ -92,6 +93,12 @@ class _Segment:
     def enclose(self, lo, hi):
         """Bounds over each ``[lo_i, hi_i]`` as :meth:`Gait.enclose`; None for segments without."""
         return None
+
+    def shifted(self, dt):
+        """The same motion ``dt`` later (every segment evaluates relative to its ``t0``)."""
+        later = copy.copy(self)
+        later.t0, later.t1 = self.t0 + dt, self.t1 + dt
+        return later
 
 
 class QuinticBlend(_Segment):
@@ -339,7 +346,7 @@ class SetpointScheduler:
         return start, np.zeros(2), np.zeros(2)
 
     # --- plans -----------------------------------------------------------------------------------
-    def start(self, t, gait, cycles=0, measured=None):
+    def start(self, t, gait, cycles=0, measured=None, ready=None):
         """Blend from the current state at ``t`` into ``gait`` (phase 0), run it, then return home.
 
         Starting while a gait runs is a switch: the blend begins at the commanded state, so there is
@@ -356,6 +363,10 @@ class SetpointScheduler:
             Number of periods, 0 = until stopped.
         measured : array_like, shape (2,), optional
             Measured joint positions, used when nothing has been commanded yet.
+        ready : callable, optional
+            The clock, read once the plan is made and checked: a start from rest begins then, not at
+            ``t`` (the checks take a second on a busy machine; a plan begun in the past would enter
+            its ramp part-way, with a jump). A switch keeps ``t``: its start state moves meanwhile.
 
         Returns
         -------
@@ -376,8 +387,15 @@ class SetpointScheduler:
         segments = [blend_in, GaitSegment(blend_in.t1, gait, int(cycles))]
         if cycles > 0:
             segments += self._ramp_home(segments[-1].t1, segments[-1].end_state(), gait.name)
-        self._segments = segments
-        return blend_in.t1
+        # From rest the state stays that of t until the new plan takes over: it may begin later.
+        late = max(0.0, ready() - t) if ready is not None and phase == 'ramp_in' else 0.0
+        self._segments = [segment.shifted(late) for segment in segments]
+        return blend_in.t1 + late
+
+    @property
+    def begins(self):
+        """When the current plan begins (its first segment's start), None without a plan."""
+        return self._segments[0].t0 if self._segments else None
 
     def stop(self, t):
         """Blend from the commanded state at ``t`` to rest at home, then hold.

@@ -37,6 +37,7 @@ SETPOINTS_PER_PERIOD = 20
 SETPOINTS_PER_RAMP = 4
 MAX_PERIOD = 1e6           # s (11.6 days): no cycle or ramp is longer; whole cycles fit the schedule
 BRIDGE_STATE = 'can_bridge/state'
+LATE_START = 0.05          # [s] a start whose plan begins this much after the request says so
 
 
 def rate_check(value):
@@ -276,12 +277,16 @@ class GaitGenerator(Node):
         if not self.bridge_ready:
             return self._refused(self._bridge_refusal())
         try:
-            t_gait = self._scheduler.start(t, self._gait, cycles=self.params['cycles'], measured=self._measured)
+            t_gait = self._scheduler.start(t, self._gait, cycles=self.params['cycles'], measured=self._measured,
+                                           ready=self._now)
         except InfeasibleMotionError as error:
             return self._refused(str(error))
-        self._event(DiagnosticStatus.OK, f'started {self._gait.name}')
-        return True, (f'started {self._gait.name!r}: ramp of {t_gait - t:.3f} s, gait phase 0 at '
-                      f'stamp {self._stamp_ns(t_gait)} ns')
+        begins = self._scheduler.begins
+        late = f' (begins {begins - t:.3f} s after the request: the limit checks took that long)' if (
+            begins - t > LATE_START) else ''
+        self._event(DiagnosticStatus.OK, f'started {self._gait.name}{late}')
+        return True, (f'started {self._gait.name!r}: ramp of {t_gait - begins:.3f} s, gait phase 0 at '
+                      f'stamp {self._stamp_ns(t_gait)} ns{late}')
 
     def _refused(self, reason):
         self._event(DiagnosticStatus.WARN, f'start refused: {reason}')
