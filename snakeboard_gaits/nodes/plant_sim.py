@@ -110,6 +110,11 @@ class PlantSim(Node):
         if getattr(self, '_frame_timer', None) is not None:
             self._frame_timer.timer_period_ns = int(1e9 / values['twin.mocap.rate'])
 
+    @property
+    def true_pose(self):
+        """The twin's exact pose (x, y, theta), without motion-capture noise, as far as it has integrated."""
+        return self._twin.pose
+
     def _reset(self):
         self._apply(self.params.values)
         return True, 'twin restarts at the identity pose, at rest'

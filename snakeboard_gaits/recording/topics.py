@@ -1,8 +1,10 @@
 """The experiment topics: one list shared by the recorder node and the launch files' `ros2 bag record`."""
 
 # (fully qualified topic, ROS 2 type) in the order a reader meets them along the chain:
-# command -> motors -> estimator -> measurement -> the scene (board_visualizer) -> health.
+# goal -> command -> motors -> estimator -> measurement -> the scene (board_visualizer) -> health.
 EXPERIMENT_TOPICS = [
+    ('/goal_pose', 'geometry_msgs/msg/PoseStamped'),
+    ('/planned_path', 'nav_msgs/msg/Path'),
     ('/joint_setpoints', 'sensor_msgs/msg/JointState'),
     ('/joint_states', 'sensor_msgs/msg/JointState'),
     ('/predicted_pose', 'geometry_msgs/msg/PoseStamped'),

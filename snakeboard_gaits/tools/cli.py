@@ -1,10 +1,19 @@
 """Command-line pieces the analysis tools share: choosing a model and a gait."""
 import argparse
+import re
 import sys
 
 from ..config import load_parameters, model_from_parameters
 from ..gaits.library import get_gait, get_spec
 from ..mechanics import PARAMETERS
+
+
+def accept_negative_numbers(parser):
+    """Let option values be any negative float literal (``--goal -1e-3 0 -inf``): argparse (3.11) takes
+    only ``-1`` and ``-1.5`` for numbers and anything else after a dash for an option, which would
+    refuse ``-1e-3`` as a missing argument. Returns ``parser``."""
+    parser._negative_number_matcher = re.compile(r'^-(\d|\.\d|inf|nan)', re.IGNORECASE)
+    return parser
 
 
 def add_model_arguments(parser):

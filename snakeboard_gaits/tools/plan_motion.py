@@ -21,7 +21,8 @@ from . import cli
 def build_parser():
     from ..planning.cycles import RestToRestFamily
     from ..planning.planner import MAX_CYCLES
-    parser = argparse.ArgumentParser(prog='plan_motion', description=__doc__, formatter_class=cli.Formatter)
+    parser = cli.accept_negative_numbers(
+        argparse.ArgumentParser(prog='plan_motion', description=__doc__, formatter_class=cli.Formatter))
     cli.add_model_arguments(parser)
     parser.add_argument('--goal', type=float, nargs=3, required=True, metavar=('X', 'Y', 'THETA'),
                         help='goal pose in odom [m, m, rad]')

@@ -10,8 +10,15 @@ comes from this process, and the chain runs as fast as the machine allows (--rea
 With --real-robot the bridge opens --can-interface/--can-channel instead, in a process of its own
 (its control loop must not share an interpreter with every other node), configured and activated
 through its lifecycle services as `ros2 lifecycle set` does; no simulation starts.
-If the CAN bridge faults during the run, the exit status is 1 and the fault is named (time, reason).
+With --goal X Y THETA the board drives to that pose (odom) instead: the motion planner node joins the
+chain, gets the goal on /goal_pose as from RViz's 2D Goal Pose, and runs cycles through the gait
+generator until it reaches the goal (closed loop: re-planned from the measured pose after every cycle;
+--open-loop: the first plan to its end); the summary adds the goal, the final measured and predicted
+poses, their error and the cycles, and goal.png beside the report draws the plans and both paths.
+If the CAN bridge faults during the run, the exit status is 1 and the fault is named (time, reason);
+a goal not reached exits with 1 too. --json prints the summary as one JSON object.
 """
+import json
 import argparse
 import re
 import signal
@@ -26,6 +33,7 @@ import can
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import TransitionCallbackReturn
@@ -34,6 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from snakeboard_gaits import shutdown
 from snakeboard_gaits.analysis.experiment import relative_displacements
+from snakeboard_gaits.analysis.goal_run import load_goal_run
 from snakeboard_gaits.config import config_path, executable, load_parameters, model_from_parameters
 from snakeboard_gaits.drives.config import BridgeConfig
 from snakeboard_gaits.drives.sim import SimControllers, SimRunner
@@ -41,20 +50,24 @@ from snakeboard_gaits.drives.sim.lockstep import CONFIGURE_MARGINS, SimClock, St
 from snakeboard_gaits.estimation import ReducedEstimator
 from snakeboard_gaits.mechanics import PARAMETERS
 from snakeboard_gaits.nodes.can_bridge import CanBridgeNode
-from snakeboard_gaits.nodes.common import LATCHED_QOS, LIFECYCLE_RESULT
+from snakeboard_gaits.nodes.common import LATCHED_QOS, LIFECYCLE_RESULT, POSE_QOS
 from snakeboard_gaits.nodes.estimator import Estimator
 from snakeboard_gaits.nodes.gait_generator import GaitGenerator, load_gait
+from snakeboard_gaits.nodes.motion_planner import MotionPlanner, goal_message
 from snakeboard_gaits.nodes.plant_sim import PlantSim
 from snakeboard_gaits.nodes.recorder import Recorder
 from snakeboard_gaits.nodes.sim_time import SimulatedTime, WallTime
-from snakeboard_gaits.recording import experiment_metadata, load_robot_config
+from snakeboard_gaits.recording import experiment_metadata, load_robot_config, write_experiment_metadata
+from snakeboard_gaits.tools import cli
 from snakeboard_gaits.tools.analyze_experiment import analyze_bag
+from snakeboard_gaits.visualization.plan import draw_goal_run
 
 # Phases in which the gait generator is still entering or running the gait.
 MOVING_PHASES = ('ramp_in', 'gait', 'switch')
 # Longest stall [s] of the shared interpreter the simulated chain rides out (feedback, setpoints and
 # joint-state gaps alike).
 SIM_STALL = 1.0
+GOAL_ENDED = ('reached', 'failed', 'cancelled')    # the motion planner's states after a goal
 _ASSIGNMENT = re.compile(r'^([A-Za-z_][\w.]*)=(.+)$')
 
 
@@ -80,9 +93,9 @@ def non_negative_float(text):
 
 def build_parser():
     """Return the argument parser of ``run_experiment``."""
-    parser = argparse.ArgumentParser(prog='run_experiment', description=__doc__.split('\n')[0],
-                                     epilog=__doc__.split('\n', 2)[2],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = cli.accept_negative_numbers(argparse.ArgumentParser(
+        prog='run_experiment', description=__doc__.split('\n')[0], epilog=__doc__.split('\n', 2)[2],
+        formatter_class=argparse.RawDescriptionHelpFormatter))
     gait = parser.add_argument_group('gait')
     gait.add_argument('--gait', default='KD_VS_1', help='gait of the library (list_gaits); default KD_VS_1')
     gait.add_argument('--phi1', default='', help='user gait: phi1 as an expression in t (with --phi2)')
@@ -94,6 +107,12 @@ def build_parser():
     gait.add_argument('--amplitude-scale', type=float, default=1.0, help='scale of the gait loop')
     gait.add_argument('--ramp-time', type=float, help='blend into and out of the gait [s] '
                       '(default: the gait generator\'s, 2 s)')
+    goal = parser.add_argument_group('go to a pose (instead of a gait)')
+    goal.add_argument('--goal', type=float, nargs=3, metavar=('X', 'Y', 'THETA'),
+                      help='drive to this pose in odom [m, m, rad] with the motion planner (its parameters: '
+                           'motion_planner.yaml beside --robot, then --params-file)')
+    goal.add_argument('--open-loop', action='store_true',
+                      help='with --goal: plan once from the start and run that plan to its end')
     setup = parser.add_argument_group('robot and simulation')
     setup.add_argument('--robot', default=str(config_path()), help='robot.yaml (default: %(default)s)')
     setup.add_argument('--twin', type=parse_assignment, action='append', default=[], metavar='NAME=VALUE',
@@ -120,6 +139,7 @@ def build_parser():
     out = parser.add_argument_group('output')
     out.add_argument('-o', '--output', help='bag directory (default experiments/<gait>_<UTC time>)')
     out.add_argument('--no-analysis', action='store_true', help='record only; no report or plots')
+    out.add_argument('--json', action='store_true', help='print the summary as one JSON object')
     out.add_argument('--timeout', type=float, default=600.0,
                      help='stop the gait after this many seconds whatever happens (default 600)')
     return parser
@@ -253,13 +273,28 @@ class BridgeProcess:
 def ros_arguments(args):
     """(the nodes' ROS arguments, the bridge's) of run_experiment's options: robot.yaml, then each node's
     file (the bridge has none), then the user's: the last one given wins (all are /**)."""
-    node_files = [str(f) for f in (Path(args.robot).with_name('gait_generator.yaml'),
-                                   Path(args.robot).with_name('estimator.yaml')) if f.is_file()]
-    user = [x for f in args.params_file for x in ('--params-file', f)]
+    node_files = _files_beside(args.robot, 'gait_generator.yaml', 'estimator.yaml')
+    user = _user_files(args)
     bridge_args = ['--ros-args', '--params-file', args.robot, *user]
-    ros_args = ['--ros-args', '--params-file', args.robot, *[x for f in node_files for x in ('--params-file', f)],
-                *user]
+    ros_args = ['--ros-args', '--params-file', args.robot, *node_files, *user]
     return ros_args, bridge_args
+
+
+def planner_arguments(args):
+    """The motion planner's own ROS arguments (it takes no global ones): robot.yaml, motion_planner.yaml
+    beside it, the user's files. Its own because its `period` (one cycle's duration) is another
+    parameter than the generator's of that name, which gait_generator.yaml sets for every node."""
+    return ['--ros-args', '--params-file', args.robot, *_files_beside(args.robot, 'motion_planner.yaml'),
+            *_user_files(args)]
+
+
+def _files_beside(robot, *names):
+    return [x for f in (Path(robot).with_name(name) for name in names) if f.is_file()
+            for x in ('--params-file', str(f))]
+
+
+def _user_files(args):
+    return [x for f in args.params_file for x in ('--params-file', f)]
 
 
 class ExperimentRun:
@@ -274,11 +309,12 @@ class ExperimentRun:
     def __init__(self, args, ros_args):
         self.args = args
         self.robot = load_robot_config(args.robot)
-        self.bag = Path(args.output or 'experiments/' + datetime.now(timezone.utc).strftime(
-            f'{args.gait if not args.phi1 else "user"}_%Y%m%d_%H%M%S'))
+        label = 'goal' if args.goal else 'user' if args.phi1 else args.gait
+        self.bag = Path(args.output or 'experiments/' + datetime.now(timezone.utc).strftime(f'{label}_%Y%m%d_%H%M%S'))
         self.nodes, self.sims, self.sim_runner, self.loop, self.time = [], None, None, None, None
         self.elapsed = None                 # (wall, simulated) seconds of a --use-sim-time run
         self.active_since_ns = None         # when the bridge first had both drives enabled
+        self.goal_outcome = None            # --goal: what the motion planner made of it (goal_outcome())
         self.bus_params = self._bus_parameters()
         common = [Parameter('use_sim_time', value=True)] if args.use_sim_time else []
         self.control = rclpy.create_node('run_experiment', parameter_overrides=common)
@@ -309,10 +345,17 @@ class ExperimentRun:
         stall = [] if args.real_robot or args.use_sim_time else [Parameter('max_gap', value=SIM_STALL)]
         self.estimator = Estimator(parameter_overrides=common + stall)
         self.twin = None if args.real_robot else PlantSim(parameter_overrides=common + self._twin_overrides())
-        self.recorder = Recorder(metadata=self._metadata(), parameter_overrides=common + [
+        self.planner = self.goal_publisher = None
+        if args.goal:
+            open_loop = [Parameter('closed_loop', value=False)] if args.open_loop else []
+            self.planner = MotionPlanner(cli_args=planner_arguments(args), use_global_arguments=False,
+                                         parameter_overrides=common + open_loop)
+            self.goal_publisher = self.control.create_publisher(PoseStamped, 'goal_pose', POSE_QOS)
+        self.metadata = self._metadata()
+        self.recorder = Recorder(metadata=self.metadata, parameter_overrides=common + [
             Parameter('output', value=str(self.bag))])
         self.nodes = [n for n in (self.control, self.recorder, self.generator, self.bridge_node, self.estimator,
-                                  self.twin) if n is not None]
+                                  self.twin, self.planner) if n is not None]
 
     def _bus_parameters(self):
         args = self.args
@@ -354,9 +397,13 @@ class ExperimentRun:
     def _metadata(self):
         twin = None if self.twin is None else {p.name: self.twin.params[p.name] for p in self.twin.PARAMETERS
                                                if p.name.startswith('twin.')}
-        gait = {'name': self.gait.name, 'period': self.gait.period, 'cycles': self.args.cycles,
-                'amplitude_scale': self.args.amplitude_scale, 'phi1': self.args.phi1,
-                'phi2': self.args.phi2}
+        if self.planner is None:
+            gait = {'name': self.gait.name, 'period': self.gait.period, 'cycles': self.args.cycles,
+                    'amplitude_scale': self.args.amplitude_scale, 'phi1': self.args.phi1,
+                    'phi2': self.args.phi2}
+        else:
+            gait = {'name': 'goal', 'goal': list(self.args.goal), 'closed_loop': self.planner.params['closed_loop'],
+                    'cycle_period': self.planner.params['period']}
         return experiment_metadata(gait=gait, robot=self.robot, twin=twin,
                                    estimator={'max_gap': self.estimator.params['max_gap']},
                                    bus={**self.bus_params, 'simulated': not self.args.real_robot},
@@ -408,6 +455,27 @@ class ExperimentRun:
                         'joint states from the bridge')
         # The generator's interlock acts on the bridge's state message, which may still be on its way.
         self.time.until(lambda: self.generator.bridge_ready, 5.0, 'the gait generator to see the CAN bridge enabled')
+        if self.planner is None:
+            self._run_gait()
+        else:
+            self._drive_to_goal()
+        end = self.generator.get_clock().now().nanoseconds
+        topics = ['/predicted_pose'] + ([] if self.twin is None else ['/measured_pose'])
+        self.time.until(lambda: all(self.recorder.latest_stamp.get(topic, 0) >= end for topic in topics), 60.0,
+                        'the estimator\'s and the twin\'s outputs up to the end of the motion in the bag')
+        if self.args.use_sim_time:
+            self.elapsed = self.time.elapsed()
+        if self.goal_outcome is not None:
+            self.goal_outcome['true_final'] = None if self.twin is None else _xyz(self.twin.true_pose)
+            # The analysis of the bag (here or by analyze_experiment later) takes the drive from the goal
+            # to its end as one cycle.
+            start = self.goal_outcome['sent_ns']
+            self.metadata['gait'].update(start_ns=start, period=(end - start) * 1e-9, cycles=1)
+            write_experiment_metadata(self.bag, self.metadata)
+        return self.bag
+
+    def _run_gait(self):
+        """Start the gait; wait for its end and the ramp home."""
         ok, message = self.generator.start()
         print(f'run_experiment: {message}', flush=True)
         if not ok:
@@ -418,15 +486,27 @@ class ExperimentRun:
         except TimeoutError:
             self.generator.stop()
             raise TimeoutError('the gait did not finish in time; stopped it (ramping home)') from None
-        # The ramp home; then the estimator and the twin, which may lag on a busy machine, catch up.
+        # The ramp home; then (run) the estimator and the twin, which may lag on a busy machine, catch up.
         self.time.sleep(self.generator.params['ramp_time'])
-        end = self.generator.get_clock().now().nanoseconds
-        topics = ['/predicted_pose'] + ([] if self.twin is None else ['/measured_pose'])
-        self.time.until(lambda: all(self.recorder.latest_stamp.get(topic, 0) >= end for topic in topics), 60.0,
-                        'the estimator\'s and the twin\'s outputs up to the end of the motion in the bag')
-        if self.args.use_sim_time:
-            self.elapsed = self.time.elapsed()
-        return self.bag
+
+    def _drive_to_goal(self):
+        """Send the goal as RViz's 2D Goal Pose does; run until the planner reaches it or gives up (its
+        cycles end at rest, the joints at home)."""
+        self.time.until(lambda: self.goal_publisher.get_subscription_count() > 0, 10.0,
+                        'the motion planner to subscribe to goal_pose')
+        sent = self.control.get_clock().now().nanoseconds
+        self.goal_publisher.publish(goal_message(*self.args.goal, frame_id=self.planner.params['odom_frame']))
+        try:
+            self.time.until(lambda: self.planner.state in GOAL_ENDED, self.args.timeout, 'the goal to end')
+        except TimeoutError:
+            self.planner.cancel()
+            raise TimeoutError(f'the goal did not end within {self.args.timeout:g} s; cancelled it (the generator '
+                               'ramps home)') from None
+        run = self.planner.pursuit.run
+        self.goal_outcome = {
+            'sent_ns': sent, 'state': self.planner.state, 'reason': self.planner._last_event,
+            'cycles': len(run.cycles), 'closed_loop': run.closed_loop, 'cycle_period': self.planner.params['period'],
+            'planning_time': [round(c.planning_time, 4) for c in run.cycles]}
 
     def close(self):
         """Stop spinning, disable the drives, close the bag, stop the simulation (always safe).
@@ -445,12 +525,16 @@ class ExperimentRun:
             node.destroy_node()
 
 
-def summary(run, experiment, analysis, report, faults=()):
-    """The table printed at the end: commanded gait, displacements, difference, tracking, bridge
-    faults (first, so that no number reads as a good run), files."""
-    def fmt(pose):
-        return 'n/a' if pose is None else f'x {pose[0]:+.4f} m  y {pose[1]:+.4f} m  theta {pose[2]:+.4f} rad'
+def _xyz(pose):
+    return None if pose is None else dict(zip(('x', 'y', 'theta'), map(float, pose)))
 
+
+def summary_values(run, experiment, analysis, report, faults=(), goal_run=None):
+    """The summary as a dict (what --json prints): bridge faults, the commanded gait, the displacements
+    over the analysed cycles (predicted offline and online, measured, their difference), pose errors,
+    joint tracking, simulated time, files; with ``goal_run`` (--goal) the goal's outcome too
+    (:meth:`~snakeboard_gaits.analysis.goal_run.GoalRun.outcome`, the planner's ``state``, ``reason``,
+    ``cycles``, ... and the twin's ``true_final``)."""
     ends = analysis.boundaries[[0, -1]]
     cycles = len(analysis.boundaries) - 1
     predicted = relative_displacements(analysis.predicted, ends)[0] if cycles else None
@@ -458,24 +542,62 @@ def summary(run, experiment, analysis, report, faults=()):
                 if cycles and experiment.measured is not None else None)
     online = (relative_displacements(experiment.predicted_online, ends)[0]
               if cycles and analysis.online_cycles is not None else None)
-    rows = [('CAN bridge faults', '; '.join(reason for _, reason in faults) if faults else 'none'),
-            ('commanded gait', f'{run.gait.name}, {cycles} cycles of {run.gait.period:.3f} s'),
-            ('predicted displacement', fmt(predicted)),
-            ('  by the online estimator', fmt(online)),
-            ('measured displacement', fmt(measured)),
-            ('difference (pred - meas)', fmt(None if measured is None else predicted - measured))]
-    if analysis.errors is not None:
-        rows.append(('pose error final / RMS', f'{analysis.errors["final_position"]:.2e} m / '
-                                                f'{analysis.errors["rms_position"]:.2e} m'))
-    if analysis.tracking is not None:
-        rms, worst = analysis.tracking['rms'], analysis.tracking['max']
+    values = {
+        'faults': [{'after_enable': (stamp - run.active_since_ns) * 1e-9, 'reason': reason}
+                   for stamp, reason in faults],
+        'gait': {'name': run.gait.name, 'cycles': cycles, 'period': run.gait.period},
+        'predicted_displacement': _xyz(predicted), 'online_displacement': _xyz(online),
+        'measured_displacement': _xyz(measured),
+        'difference': None if measured is None else _xyz(predicted - measured),
+        'pose_error': None if analysis.errors is None else {'final': float(analysis.errors['final_position']),
+                                                            'rms': float(analysis.errors['rms_position'])},
+        'joint_tracking': None if analysis.tracking is None else {
+            key: [float(v) for v in analysis.tracking[key]] for key in ('rms', 'max')},
+        'elapsed': None if run.elapsed is None else dict(zip(('wall', 'simulated'), map(float, run.elapsed))),
+        'bag': str(run.bag), 'report': str(report.parent)}
+    if goal_run is not None:
+        outcome = {k: v for k, v in run.goal_outcome.items() if k != 'sent_ns'}
+        values = {**goal_run.outcome(), **outcome, **values,
+                  'gait': {'name': 'goal', 'cycles': outcome['cycles'], 'period': outcome['cycle_period']},
+                  'plot': str(report.parent / 'goal.png')}
+    return values
+
+
+def summary_text(values):
+    """The table printed at the end, of :func:`summary_values`: bridge faults first (so that no number
+    reads as a good run), the goal's outcome (--goal), the commanded gait, displacements, difference,
+    tracking, files."""
+    def fmt(pose):
+        return 'n/a' if pose is None else f'x {pose["x"]:+.4f} m  y {pose["y"]:+.4f} m  theta {pose["theta"]:+.4f} rad'
+
+    gait = values['gait']
+    rows = [('CAN bridge faults', '; '.join(f['reason'] for f in values['faults']) or 'none')]
+    if 'goal' in values:
+        error = values['error']
+        rows += [('goal', fmt(values['goal'])), ('final pose measured', fmt(values['measured_final'])),
+                 ('final pose predicted', fmt(values['predicted_final'])),
+                 ('final error', 'n/a' if error is None else f'{error["position"]:.4f} m, {error["heading"]:.4f} rad'),
+                 ('goal outcome', values['reason']),
+                 ('commanded', f'{gait["cycles"]} cycles of {gait["period"]:g} s, '
+                               f'{"closed" if values["closed_loop"] else "open"} loop')]
+    else:
+        rows.append(('commanded gait', f'{gait["name"]}, {gait["cycles"]} cycles of {gait["period"]:.3f} s'))
+    rows += [('predicted displacement', fmt(values['predicted_displacement'])),
+             ('  by the online estimator', fmt(values['online_displacement'])),
+             ('measured displacement', fmt(values['measured_displacement'])),
+             ('difference (pred - meas)', fmt(values['difference']))]
+    if values['pose_error'] is not None:
+        rows.append(('pose error final / RMS', f'{values["pose_error"]["final"]:.2e} m / '
+                                                f'{values["pose_error"]["rms"]:.2e} m'))
+    if values['joint_tracking'] is not None:
+        rms, worst = values['joint_tracking']['rms'], values['joint_tracking']['max']
         rows.append(('joint tracking RMS (max)', f'front {rms[0]:.4f} ({worst[0]:.4f}) rad, '
                                                   f'rear {rms[1]:.4f} ({worst[1]:.4f}) rad'))
-    if run.elapsed is not None:
-        wall, simulated = run.elapsed
+    if values['elapsed'] is not None:
+        wall, simulated = values['elapsed']['wall'], values['elapsed']['simulated']
         rows.append(('simulated time', f'{simulated:.1f} s in {wall:.1f} s of wall time '
                                        f'({simulated / wall:.2f} x real time)'))
-    rows += [('bag', str(run.bag)), ('report and plots', str(report.parent))]
+    rows += [('bag', values['bag']), ('report and plots', values['report'])]
     width = max(len(name) for name, _ in rows)
     return '\n'.join(f'{name:<{width}}  {value}' for name, value in rows)
 
@@ -496,6 +618,10 @@ def main(argv=None):
     missing = [f for f in args.params_file if not Path(f).is_file()]
     if missing:
         print(f'run_experiment: no parameter file {missing[0]}', file=sys.stderr)
+        return 2
+    refusal = _goal_refusal(args)
+    if refusal:
+        print(f'run_experiment: {refusal}', file=sys.stderr)
         return 2
     ros_args, bridge_args = ros_arguments(args)
     # The bridge's control thread must get the interpreter every few milliseconds, not every 5 ms
@@ -535,8 +661,27 @@ def main(argv=None):
     except (ValueError, KeyError) as error:
         print(f'run_experiment: analysis failed: {error}', file=sys.stderr)
         return status or 1
-    print(summary(run, experiment, analysis, report, faults))
+    goal_run = None
+    if run.goal_outcome is not None:
+        goal_run = load_goal_run(run.bag, experiment)
+        robot = experiment.metadata['robot']
+        draw_goal_run(report.parent / 'goal.png', goal_run, robot['R'], robot['H'],
+                      f'goal: {run.goal_outcome["state"]} after {run.goal_outcome["cycles"]} cycle(s)')
+        status = status or (0 if run.goal_outcome['state'] == 'reached' else 1)
+    values = summary_values(run, experiment, analysis, report, faults, goal_run)
+    print(json.dumps(values) if args.json else summary_text(values))
     return status
+
+
+def _goal_refusal(args):
+    """Why the --goal options do not make sense together, or ''."""
+    if args.open_loop and not args.goal:
+        return '--open-loop drives to a --goal'
+    if args.goal and not all(np.isfinite(args.goal)):
+        return f'--goal needs three finite numbers, got {args.goal}'
+    if args.goal and (args.phi1 or args.phi2):
+        return '--goal runs the planner\'s cycles: no --phi1/--phi2'
+    return ''
 
 
 if __name__ == '__main__':
