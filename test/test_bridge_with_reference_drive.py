@@ -376,6 +376,9 @@ def test_recover_after_a_heartbeat_loss_reenables_both():
         assert all(r.drives[n].state is S.FAULT for n in NODES)
         r.bridge_alive = True
         r.run_until(lambda: r.core.state is State.FAULT, 0.5, what='bridge fault')
+        # Their EMCY 0x8130 says so before a heartbeat shows them pre-operational (the second of those
+        # may come only after an operator's recover, which then left one drive without PDOs).
+        assert sorted(d.node_id for d in r.core.drives_to_configure()) == sorted(NODES)
         ok, message = Bridge(r.core, r).enable('recover')
         assert ok, message
         assert r.enabled() and r.core.state is State.ACTIVE, r.status()

@@ -122,6 +122,9 @@ SYNCHRONOUS_EVERY_SYNC = 1
 SIGNED_OBJECTS = {0x6064, 0x606C, 0x6078, 0x607A, 0x60B1}
 
 EMCY_HEARTBEAT_ERROR = 0x8130
+# CiA 301 communication errors a drive answers with its 1029h:1 behaviour (heartbeat or life guard
+# lost, bus off left): it may have left NMT operational, and with it its PDOs.
+COMMUNICATION_ERRORS = (EMCY_HEARTBEAT_ERROR, 0x8140)
 EMCY_NAMES = {
     0x0000: 'error reset or no error',
     0x1000: 'generic error',
@@ -382,6 +385,10 @@ class Cia402Drive(Drive):
             emcy = decode_emcy(msg.data)
             if emcy.code != 0:
                 self.latch_fault(emcy.description, emcy.code)
+            if emcy.code in COMMUNICATION_ERRORS:
+                # Its 1029h reaction (default: to pre-operational) follows at once, but the heartbeat
+                # that shows it may come after an operator's recover: configure it again regardless.
+                self.needs_configuration = True
         elif cob == HEARTBEAT_BASE + self.node_id:
             self.heartbeat_stamp = now
             nmt = decode_heartbeat(msg.data) if msg.data else None
