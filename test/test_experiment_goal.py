@@ -12,7 +12,6 @@ import re
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -114,4 +113,4 @@ def test_goal_options_that_contradict_are_refused(argv, reason):
 def test_help_documents_the_goal_options():
     text = run_experiment.build_parser().format_help()
     assert '--goal X Y THETA' in text and '--open-loop' in text and '--json' in text
-    assert np.all([word in text for word in ('motion planner', 'closed loop')])
+    assert all(word in text for word in ('motion planner', 'closed loop'))

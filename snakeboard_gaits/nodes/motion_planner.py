@@ -387,6 +387,11 @@ class MotionPlanner(Node):
             msg.poses.append(pose)
         self._path_pub.publish(msg)
 
+    @property
+    def last_event(self):
+        """What happened last, as the diagnostics' ``last_event`` says (e.g. why a goal failed)."""
+        return self._last_event
+
     def _event(self, level, text):
         self._last_event, self._level = text, level
 

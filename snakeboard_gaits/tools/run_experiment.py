@@ -504,7 +504,7 @@ class ExperimentRun:
                                'ramps home)') from None
         run = self.planner.pursuit.run
         self.goal_outcome = {
-            'sent_ns': sent, 'state': self.planner.state, 'reason': self.planner._last_event,
+            'sent_ns': sent, 'state': self.planner.state, 'reason': self.planner.last_event,
             'cycles': len(run.cycles), 'closed_loop': run.closed_loop, 'cycle_period': self.planner.params['period'],
             'planning_time': [round(c.planning_time, 4) for c in run.cycles]}
 
