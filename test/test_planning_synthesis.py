@@ -10,7 +10,7 @@ from snakeboard_gaits.config import load_parameters, model_from_parameters
 from snakeboard_gaits.gaits.feasibility import Limits, violations
 from snakeboard_gaits.plant import vis_plant
 from snakeboard_gaits.planning.synthesis import (FourierFamily, UnreachableError, displacement, length_scale,
-                                                 synthesize)
+                                                 reachable_slice, synthesize)
 
 PARAMS = load_parameters()
 MODEL = model_from_parameters(PARAMS, system='vis')
@@ -45,6 +45,26 @@ def test_reachable_targets_are_met_within_the_tolerance(target):
 def test_a_target_beyond_one_cycle_is_refused_with_how_far_it_reaches():
     with pytest.raises(UnreachableError, match=r'out of reach: .* at most 0\.\d+ of it'):
         synthesize(MODEL, (1000.0, 0.0, 0.0), LIMITS)
+
+
+def test_a_reachable_slice_lies_on_its_rays_and_its_boundary_is_reached_on_the_full_dynamics():
+    # The (dx, dtheta) plane of one harmonic (fast): each point is the farthest found along its
+    # direction (scaled coordinates), and 90 % of a nonzero one is synthesized by the other search
+    # (least effort, not farthest), proven within the limits and confirmed by the full dynamics.
+    family = FourierFamily(harmonics=1)
+    points = reachable_slice(MODEL, LIMITS, axes=(0, 2), directions=3, family=family)
+    angles = np.arange(3) * 2 * np.pi / 3
+    scaled = points / SCALE
+    assert np.all(points[:, 1] == 0.0)
+    radius = np.hypot(scaled[:, 0], scaled[:, 2])
+    np.testing.assert_allclose(scaled[:, [0, 2]], radius[:, None] * np.column_stack([np.cos(angles), np.sin(angles)]),
+                               atol=1e-12)
+    assert np.count_nonzero(radius > 1e-3) >= 2, points
+    target = 0.9 * points[np.argmax(radius)]
+    result = synthesize(MODEL, target, LIMITS, family=family)
+    assert violations(result.gait, LIMITS, model=MODEL) == []
+    full = vis_plant(**MODEL.params).simulate(result.gait)
+    np.testing.assert_allclose(full.final_pose / SCALE, target / SCALE, atol=1e-6)
 
 
 @pytest.mark.parametrize('target, error', [((0.0, 0.0, 0.0), UnreachableError), ((np.nan, 0, 0), ValueError),
