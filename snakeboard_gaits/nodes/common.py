@@ -403,6 +403,9 @@ def forward_library_logging(node, name):
 
 
 # --- main ----------------------------------------------------------------------------------------
+STOP_POLL = 0.1      # [s] longest a node spins on before it sees a stop request
+
+
 def run(node_class, args=None):
     """Console entry: ``--help``, init, construct ``node_class()``, spin until SIGINT/SIGTERM, clean up.
 
@@ -436,10 +439,13 @@ def run(node_class, args=None):
         except ValueError as error:
             print(f'{parser.prog}: {error}', file=sys.stderr)
             return 2
-        if not shutdown.requested():
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            executor.spin()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        # Our own check of the stop request too, not only rclpy's wake-up on its signal handler's
+        # shutdown: that wake-up was lost now and then (1 CI run in 4: a node still spinning 5 s
+        # after SIGINT and SIGTERM, killed by launch with -9).
+        while rclpy.ok() and not shutdown.requested():
+            executor.spin_once(timeout_sec=STOP_POLL)
     except ExternalShutdownException:
         pass
     except Exception:
