@@ -4,8 +4,10 @@ Each installs the stop-request handlers of :mod:`snakeboard_gaits.shutdown` befo
 program (the imports take seconds: numba kernels, rclpy, sympy), so Ctrl-C at any moment is a clean
 stop with exit status 0, never a KeyboardInterrupt traceback.
 """
+import faulthandler
 import importlib
 import os
+import signal
 import sys
 
 from snakeboard_gaits import shutdown
@@ -39,6 +41,8 @@ def run_program(name):
     """Run program ``name`` of :data:`PROGRAMS`; returns its exit status (0 after a requested stop)."""
     module, interruptible = PROGRAMS[name]
     shutdown.install(interruptible)
+    # `kill -USR1 <pid>`: every thread's stack on stderr, for a process that seems stuck
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     program = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else name
     try:
         main = importlib.import_module(module).main

@@ -8,21 +8,27 @@ second one broke the cleanup (tracebacks, exit -2, "process has died"). Here a s
 - a **node** (and every long-running tool: motor_sim, the recorder, run_experiment) records it; rclpy,
   initialised after :func:`install`, chains its own handler to this one, so the first signal ends the
   executor's spin and none raises anywhere; the cleanup runs to its end and the process exits 0;
+  only its construction is :func:`abortable` (nothing to clean up yet): a request ends it at once;
 - an **interruptible** tool (a computation: simulate_gait, identify_model, ...) gets one
   KeyboardInterrupt for the first signal, and later ones are only recorded.
 
 No ROS import here: :mod:`snakeboard_gaits.console` installs this before importing anything heavy
 (numba kernels, rclpy), so even a Ctrl-C during the seconds of start-up is a clean exit.
 """
+import contextlib
 import signal
 import sys
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _received = []
+_abortable = [False]    # inside abortable() until its one KeyboardInterrupt
 
 
 def _record(signum, frame):
     _received.append(signum)
+    if _abortable[0]:
+        _abortable[0] = False       # one interrupt: a second signal must not break the way out
+        raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def _interrupt_once(signum, frame):
@@ -43,6 +49,29 @@ def install(interruptible=False):
     handler = _interrupt_once if interruptible else _record
     for sig in SIGNALS:
         signal.signal(sig, handler)
+
+
+@contextlib.contextmanager
+def abortable():
+    """A stretch (a node's start-up) that a stop request ends at once with KeyboardInterrupt.
+
+    A node records signals and cleans up after its spin; but its start-up (a numba kernel compiled
+    cold: 24 s, minutes under load) checks nothing, and launch kills it with -9 after 10 s. A request
+    that came before the stretch ends it on entry.
+    """
+    if _received:
+        raise KeyboardInterrupt(describe())
+    _abortable[0] = True
+    try:
+        yield
+    finally:
+        _abortable[0] = False
+
+
+def end_abortable():
+    """End the :func:`abortable` stretch early: what follows holds what only an orderly cleanup
+    releases (enabled drives), so a stop request is only recorded from here."""
+    _abortable[0] = False
 
 
 def ignore_from_now_on():

@@ -385,6 +385,11 @@ class Launcher:
         for signum, wait in ((signal.SIGINT, SIGTERM_TIMEOUT), (signal.SIGTERM, SIGKILL_TIMEOUT),
                              (signal.SIGKILL, None)):
             for label, process in self.running():
+                if signum == signal.SIGTERM:
+                    # Not launch's: the emulator asks for the stuck process's stacks (snakeboard_gaits.console
+                    # prints them on SIGUSR1), so that a failed test says where it hung.
+                    process.send_signal(signal.SIGUSR1)
+                    time.sleep(0.2)
                 if signum != signal.SIGINT:
                     self.log('ERROR', label, f'process[{label}] failed to terminate {wait} seconds after '
                                              f'receiving {signal.Signals(signum).name}, escalating')

@@ -98,9 +98,17 @@ class RosHarness:
         # Upstream: ros2/rclpy#1452, fixed by ros2/rclpy#1547.
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        # Stopped by our own flag, not Executor.shutdown() from this thread: rclpy 7.1.6's shutdown
+        # does not wait for the spin (its wait is skipped once _is_shutdown is set) and destroys the
+        # wake-up guard under it; a node destroyed right after crashed the interpreter once in CI.
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
         self._nodes = [self.node]
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
 
     def add(self, node):
         self.executor.add_node(node)
@@ -164,8 +172,13 @@ class RosHarness:
 
     def close(self):
         """Stop spinning first (nothing may use an entity while it is destroyed), then clean up."""
+        self._stop.set()
+        self._thread.join(timeout=60.0)
+        if self._thread.is_alive():
+            # Destroying nodes under a running spin crashes the interpreter (seen once in CI, killing
+            # the whole suite): leave them to the process exit and fail this test alone.
+            raise AssertionError('the test executor still spins 60 s after the stop; nodes left alive')
         self.executor.shutdown()
-        self._thread.join(timeout=5.0)
         for node in self._nodes:
             if hasattr(node, 'close'):
                 node.close()

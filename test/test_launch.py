@@ -339,7 +339,13 @@ def test_every_long_running_program_exits_zero_on_the_signals_launch_sends(patte
                 if process.poll() is None:
                     process.send_signal(second)
         for name, process in processes.items():
-            outputs[name] = process.communicate(timeout=20)[0]
+            try:
+                outputs[name] = process.communicate(timeout=20)[0]
+            except subprocess.TimeoutExpired:
+                process.send_signal(signal.SIGUSR1)     # its stacks (snakeboard_gaits.console), for the report
+                time.sleep(0.5)
+                process.kill()
+                outputs[name] = process.communicate()[0]
     finally:
         for process in processes.values():
             if process.poll() is None:

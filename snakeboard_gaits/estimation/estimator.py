@@ -416,3 +416,12 @@ class ReducedEstimator:
         self._fault = (f'non-finite result in {where} of {len(stamps) - 1} intervals over {duration:.6g} s '
                        f'from t = {stamps[0]}: reset to rest at pose0')
         self.reset()
+
+
+def warm_up(model):
+    """Compile the integration kernels now (or load them from numba's cache), not at the first joint
+    samples: a cold compile holds the interpreter for seconds, while samples pile up and are dropped."""
+    estimator = ReducedEstimator(model)
+    for k in range(4):
+        estimator.push(0.01 * k, [0.1 * k, 0.0], [1.0, 0.0])
+    estimator.flush()

@@ -27,6 +27,7 @@ from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 
+from snakeboard_gaits import shutdown
 from snakeboard_gaits.drives.bridge_core import (ENABLED_STATES, Bridge, BridgeCore, BridgeRunner, SetpointRejected,
                                                  State)
 from snakeboard_gaits.drives.config import DEFAULTS, BridgeConfig
@@ -85,8 +86,15 @@ class CanBridgeNode(LifecycleNode):
         trigger_service(self, '~/estop', self._with_core(lambda core: core.estop()))
         trigger_service(self, '~/recover', self._with_core(lambda core: Bridge(core, self.runner).enable('recover')))
         trigger_service(self, '~/zero', self._with_core(lambda core: core.zero()))
-        if self.get_parameter('autostart').value and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
-            self.trigger_activate()
+        if self.get_parameter('autostart').value:
+            shutdown.end_abortable()        # the drives get enabled: a stop must go through close()
+            try:
+                if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+                    self.trigger_activate()
+            except Exception:
+                # e.g. a stop request shut the context down meanwhile: this node is never closed
+                self._release()
+                raise
 
     # ---- lifecycle --------------------------------------------------------------------------------
 

@@ -432,21 +432,24 @@ def run(node_class, args=None):
     if shutdown.requested():
         return shutdown.stopped(parser.prog)
     rclpy.init(args=argv)
+    # Before the node: made after a stop request (rclpy's handler shuts the context down), the
+    # executor's constructor fails and its __del__ prints a traceback.
+    executor = SingleThreadedExecutor()
     node = None
     try:
         try:
-            node = node_class()
+            with shutdown.abortable():      # seconds of start-up (numba kernels) end at a stop request
+                node = node_class()
         except ValueError as error:
             print(f'{parser.prog}: {error}', file=sys.stderr)
             return 2
-        executor = SingleThreadedExecutor()
         executor.add_node(node)
         # Our own check of the stop request too, not only rclpy's wake-up on its signal handler's
         # shutdown: that wake-up was lost now and then (1 CI run in 4: a node still spinning 5 s
         # after SIGINT and SIGTERM, killed by launch with -9).
         while rclpy.ok() and not shutdown.requested():
             executor.spin_once(timeout_sec=STOP_POLL)
-    except ExternalShutdownException:
+    except (ExternalShutdownException, KeyboardInterrupt):
         pass
     except Exception:
         if rclpy.ok() and not shutdown.requested():

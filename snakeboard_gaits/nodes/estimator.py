@@ -22,7 +22,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from snakeboard_gaits.config import package_parameters
-from snakeboard_gaits.estimation import PoseComparison, ReducedEstimator, SampleBounds, SequenceGaps
+from snakeboard_gaits.estimation import PoseComparison, ReducedEstimator, SampleBounds, SequenceGaps, warm_up
 from snakeboard_gaits.mechanics.se2 import quaternion_to_yaw, yaw_to_quaternion
 from snakeboard_gaits.nodes.common import (COMMON_PARAMETERS, DIAGNOSTICS_QOS, JOINT_STATE_QOS, MEASURED_POSE_QOS,
                                            PATH_QOS, POSE_QOS, JointMessageError, Param, Rejections,
@@ -121,6 +121,7 @@ class Estimator(Node):
         self._last_arrival = 0.0               # monotonic time of the newest accepted sample
         self._last_report_ns = self.get_clock().now().nanoseconds
         self._apply(self.params.values)
+        warm_up(self._core.model)
         self._pose_pub = self.create_publisher(PoseStamped, 'predicted_pose', POSE_QOS)
         self._odom_pub = self.create_publisher(Odometry, 'predicted_odom', POSE_QOS)
         self._path_pub = self.create_publisher(Path, 'predicted_path', PATH_QOS)

@@ -43,11 +43,10 @@ from rclpy.signals import SignalHandlerOptions
 from snakeboard_gaits import shutdown
 from snakeboard_gaits.analysis.experiment import relative_displacements
 from snakeboard_gaits.analysis.goal_run import load_goal_run
-from snakeboard_gaits.config import config_path, executable, load_parameters, model_from_parameters
+from snakeboard_gaits.config import config_path, executable, load_parameters
 from snakeboard_gaits.drives.config import BridgeConfig
 from snakeboard_gaits.drives.sim import SimControllers, SimRunner
 from snakeboard_gaits.drives.sim.lockstep import CONFIGURE_MARGINS, SimClock, SteppedLoop
-from snakeboard_gaits.estimation import ReducedEstimator
 from snakeboard_gaits.mechanics import PARAMETERS
 from snakeboard_gaits.nodes.can_bridge import CanBridgeNode
 from snakeboard_gaits.nodes.common import LATCHED_QOS, LIFECYCLE_RESULT, POSE_QOS
@@ -426,17 +425,8 @@ class ExperimentRun:
             raise RuntimeError('the simulation steps only once the CAN bridge is configured')
         self.loop.period()
 
-    def _warm_up(self):
-        """Compile the estimator's numba kernels now: compiling holds the interpreter for a second
-        or more, which would starve the bridge's control thread once it runs."""
-        estimator = ReducedEstimator(model_from_parameters(self.robot))
-        for k in range(4):
-            estimator.push(0.01 * k, [0.1 * k, 0.0], [1.0, 0.0])
-        estimator.flush()
-
     def run(self):
         """Bring the chain up, run the gait to its end, close the bag; returns the bag path."""
-        self._warm_up()
         if self.args.use_sim_time:
             self.time = SimulatedTime(self.nodes, self.sim_clock, self._step, self.args.real_time_factor)
         else:
