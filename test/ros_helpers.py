@@ -12,11 +12,13 @@ import sys
 import tempfile
 import threading
 import time
+import traceback
 from pathlib import Path
 
 import pytest
 import rclpy
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -108,7 +110,14 @@ class RosHarness:
 
     def _spin(self):
         while not self._stop.is_set() and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except InvalidHandle as error:
+                # An entity this test's thread destroyed (a call's client, ...) between the executor's
+                # snapshot of the entities and its wait set: the next spin leaves it out. Seen once in
+                # CI, the spin thread died of it. Anywhere else (a callback) it is the test's failure.
+                if 'add_to_wait_set' not in (frame.name for frame in traceback.extract_tb(error.__traceback__)):
+                    raise
 
     def add(self, node):
         self.executor.add_node(node)

@@ -23,7 +23,7 @@ from snakeboard_gaits.drives.sim import SimControllers, SimRunner
 from snakeboard_gaits.nodes.can_bridge import CanBridgeNode
 from snakeboard_gaits.nodes.common import LATCHED_QOS, SETPOINT_QOS
 
-from ros_helpers import ROBOT_YAML, wait_until
+from ros_helpers import ROBOT_YAML, lifecycle_set, wait_until
 
 JOINTS = ['front_joint', 'rear_joint']
 _channels = itertools.count()
@@ -143,9 +143,11 @@ def test_setpoints_in_joint_states_out_estop_recover(harness, simulated):
     assert harness.call(Trigger, '/can_bridge/recover').success
     wait_for_state(node, 'active')
 
-    assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+    # As `ros2 lifecycle set` does: the transition runs in the node's executor, not beside its spin
+    # (a cleanup in this thread once destroyed publishers under the executor's wait set)
+    assert lifecycle_set(harness, '/can_bridge', 'deactivate')[0]
     wait_until(lambda: all(sims.stopped()), 5.0, what='both motors disabled by deactivate')
-    assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+    assert lifecycle_set(harness, '/can_bridge', 'cleanup')[0]
     assert node.core is None
 
 
