@@ -21,13 +21,14 @@ import sys
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _received = []
-_abortable = [False]    # inside abortable() until its one KeyboardInterrupt
+_abortable = False      # inside abortable() until its one KeyboardInterrupt
 
 
 def _record(signum, frame):
+    global _abortable
     _received.append(signum)
-    if _abortable[0]:
-        _abortable[0] = False       # one interrupt: a second signal must not break the way out
+    if _abortable:
+        _abortable = False          # one interrupt: a second signal must not break the way out
         raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
@@ -59,19 +60,21 @@ def abortable():
     cold: 24 s, minutes under load) checks nothing, and launch kills it with -9 after 10 s. A request
     that came before the stretch ends it on entry.
     """
+    global _abortable
     if _received:
         raise KeyboardInterrupt(describe())
-    _abortable[0] = True
+    _abortable = True
     try:
         yield
     finally:
-        _abortable[0] = False
+        _abortable = False
 
 
 def end_abortable():
     """End the :func:`abortable` stretch early: what follows holds what only an orderly cleanup
     releases (enabled drives), so a stop request is only recorded from here."""
-    _abortable[0] = False
+    global _abortable
+    _abortable = False
 
 
 def ignore_from_now_on():

@@ -385,9 +385,10 @@ class Launcher:
         for signum, wait in ((signal.SIGINT, SIGTERM_TIMEOUT), (signal.SIGTERM, SIGKILL_TIMEOUT),
                              (signal.SIGKILL, None)):
             for label, process in self.running():
-                if signum == signal.SIGTERM:
-                    # Not launch's: the emulator asks for the stuck process's stacks (snakeboard_gaits.console
-                    # prints them on SIGUSR1), so that a failed test says where it hung.
+                if signum == signal.SIGTERM and Path(process.args[0]).parent.name == 'snakeboard_gaits':
+                    # Not launch's: the emulator asks the package's stuck program for its stacks
+                    # (snakeboard_gaits.console prints them on SIGUSR1; to others it would be fatal),
+                    # so that a failed test says where it hung.
                     process.send_signal(signal.SIGUSR1)
                     time.sleep(0.2)
                 if signum != signal.SIGINT:
